@@ -1,10 +1,11 @@
 """Meta-test: load a trained agent and adapt online to unseen simulators (no gradient steps).
 
 Protocol (PEARL, Rakelly et al. 2019, Sec. 6 / oyster's ``collect_paths``): on each task,
-trajectories k = 1..num_exp_traj_eval use one z drawn from the prior N(0, I); before each later
-trajectory, z is drawn from the posterior q(z | c) of *all* transitions collected on that task
-so far. The policy acts deterministically (its mean action) unless ``meta_test.deterministic``
-is false; z is always sampled (posterior sampling is PEARL's exploration). Reported:
+trajectories k = 1..num_exp_traj_eval each use a fresh z drawn from the prior N(0, I); before
+each later trajectory, z is drawn from the posterior q(z | c) of *all* transitions collected on
+that task so far. The policy acts deterministically (its mean action) unless
+``meta_test.deterministic`` is false; z is always sampled (posterior sampling is PEARL's
+exploration). Reported:
 
 - ``return_by_episode``: return of trajectory k averaged over tasks, k = 1..K;
 - ``return_prior``: mean return of the prior trajectories (k <= num_exp_traj_eval; k = 1 when 0);
@@ -43,7 +44,7 @@ from pearl_fluid.train.plots import adaptation_curve, write_video
 from pearl_fluid.train.rollout import adapt
 
 PROTOCOL = (
-    "PEARL online adaptation: trajectories 1..{p} with one z ~ prior N(0, I); before each "
+    "PEARL online adaptation: trajectories 1..{p} each with a fresh z ~ prior N(0, I); before each "
     "later trajectory z ~ q(z | all context collected on the task so far); {d} policy; no "
     "gradient steps; {n} {split} tasks x {k} trajectories of {h} steps"
 )

@@ -7,9 +7,10 @@ trajectory). An env that finishes early is reset and stepped along with the othe
 data discarded, because a ``BatchedEnv`` steps every env at once and has no autoreset.
 
 :func:`adapt` is PEARL's online adaptation protocol (meta-test, and evaluation during
-meta-training): on each task, the first ``num_exp_traj_eval`` trajectories use one z drawn
-from the prior; after that, before every trajectory, z is drawn from the posterior inferred
-from *all* the context collected on that task so far. No gradient step is taken.
+meta-training): on each task, each of the first ``num_exp_traj_eval`` trajectories uses a fresh
+z drawn from the prior (as oyster, which resamples z after every trajectory); after that, before
+every trajectory, z is drawn from the posterior inferred from *all* the context collected on
+that task so far. No gradient step is taken.
 """
 
 from __future__ import annotations
@@ -277,7 +278,7 @@ def adapt(
         adapter: observation adapter.
         tasks: the tasks to adapt to.
         num_episodes: K trajectories per task.
-        num_exp_traj_eval: trajectories with the prior z before inference starts.
+        num_exp_traj_eval: trajectories with a fresh prior z each before inference starts.
         horizon: steps per trajectory.
         generator: NumPy generator for the reset seeds.
         oracle_fn: tasks -> (T, P) oracle features (sac_oracle), else None.
@@ -302,10 +303,13 @@ def adapt(
         if oracle_fn is not None:
             oracle = oracle_fn(chunk + [chunk[-1]] * (n - m))
         contexts: list[np.ndarray | None] = [None] * n
-        z = infer_z(agent, [None] * n) if use_z else None  # one prior z for the first trajectories
+        z = None
         for k in range(num_episodes):
-            if use_z and k >= num_exp_traj_eval:
-                z = infer_z(agent, contexts)
+            if use_z:
+                # A fresh prior z for every exploration trajectory (oyster resamples z after each
+                # trajectory): with one shared z the deterministic policy would repeat the same
+                # path and the extra exploration trajectories would add no information.
+                z = infer_z(agent, contexts if k >= num_exp_traj_eval else [None] * n)
             render = 0 if (render_first and start == 0 and k == num_episodes - 1) else None
             trajs = run_episodes(
                 env,
