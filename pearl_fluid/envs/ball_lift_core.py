@@ -132,7 +132,13 @@ class BallLiftSim:
         self.accel_limits[e] = (params["tube_max_accel"], params["tube_max_alpha"])
         self.tasks[e] = t
         self._last_read = None
-        self.n_c[e], self.n_v[e] = reward_constants(t, self.domain, self.ball_floor)
+        self.n_c[e], self.n_v[e] = reward_constants(
+            t,
+            self.domain,
+            self.ball_floor,
+            self.config.reward_height_tolerance,
+            self.config.reward_speed_tolerance,
+        )
         self.target[e] = t["target_height"]
         self.radius[e] = r
 

@@ -62,6 +62,14 @@ class BallLiftConfig:
         observe_field: include ``"field"`` in the observation (off: ``"state"`` only).
         reward_weight_height: w_c of the height term (-).
         reward_weight_velocity: w_v of the velocity term (-); w_c + w_v bounds the reward.
+        reward_height_tolerance: height error in m at which the height term reaches 0
+            (n_c = (e - 1) / tol^2). Default 0.1 m, about one ball diameter (0.08 - 0.12 m)
+            and below the smallest gap between a resting ball and its target in the default
+            ranges (0.115 m), so a ball lying on the net earns no height reward. None = the
+            seed's choice, the largest reachable error (a resting ball then earns ~9 of 10).
+        reward_speed_tolerance: ball speed in m/s (|v| with the rim speed omega r) at which
+            the velocity term reaches 0 (n_v = (e - 1) / tol^2). None (default) = the seed's
+            choice, the faster of the jet and a fall across the box.
         velocity_scale: speed in m/s that maps to 1 in the state vector.
         omega_scale: ball angular speed in rad/s that maps to 1 in the state vector.
         warmup_time: at reset, simulated time in s with the ball held fixed, so the episode
@@ -83,6 +91,8 @@ class BallLiftConfig:
     observe_field: bool = True
     reward_weight_height: float = 10.0
     reward_weight_velocity: float = 1.0
+    reward_height_tolerance: float | None = 0.1
+    reward_speed_tolerance: float | None = None
     velocity_scale: float = 4.0
     omega_scale: float = 20.0
     warmup_time: float = 0.2
@@ -110,6 +120,13 @@ class BallLiftConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        for name in ("reward_height_tolerance", "reward_speed_tolerance"):
+            v = getattr(self, name)
+            ok = v is None or (
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            )
+            if not ok or (v is not None and v <= 0):
+                raise ValueError(f"{name} must be None or > 0, got {v!r}")
         f = self.ball_floor
         if f is not None and not (isinstance(f, int | float) and 0 <= f < 0.5):
             raise ValueError(f"ball_floor must be None or in [0, 0.5) m, got {f!r}")
@@ -188,27 +205,40 @@ def complete_task(task: Mapping[str, Any] | None) -> dict[str, Any]:
 
 
 def reward_constants(
-    task: Mapping[str, Any], domain: Sequence[float], floor: float = 0.0
+    task: Mapping[str, Any],
+    domain: Sequence[float],
+    floor: float = 0.0,
+    height_tolerance: float | None = None,
+    speed_tolerance: float | None = None,
 ) -> tuple[float, float]:
-    """(n_c in 1/m^2, n_v in s^2/m^2) so that both reward logarithms stay in [0, 1].
+    """(n_c in 1/m^2, n_v in s^2/m^2): the sharpness of the two reward logarithms.
 
-    The ball centre can be anywhere in [floor + r, H - r], so the largest reachable height
-    error is ``d_max = max(c* - floor - r, H - r - c*)``; the largest speed is the faster of the
-    jet and a fall over the whole box, ``v_max = max(U, sqrt(2 g (H - 2 r)))``. Then
-    ``n = (e - 1) / max^2`` maps the extreme to ln(1) = 0.
+    ``n = (e - 1) / tol^2`` maps an error of ``tol`` to ln(1) = 0 (larger errors are clamped
+    there). Given tolerances are used as they are. Without them, the seed's choice: the ball
+    centre can be anywhere in [floor + r, H - r], so the largest reachable height error is
+    ``d_max = max(c* - floor - r, H - r - c*)``, and the largest speed is the faster of the jet
+    and a fall over the whole box, ``v_max = max(U, sqrt(2 g (H - 2 r)))``.
 
     Args:
         task: the task's parameters (``ball_radius``, ``target_height``, ``jet_speed``,
             ``gravity``).
         domain: (W, H) in m.
         floor: height of the ball's floor (net) in m.
+        height_tolerance: height error in m where the height term reaches 0 (None = d_max).
+        speed_tolerance: speed in m/s where the velocity term reaches 0 (None = v_max).
     """
     r, c_star, H = float(task["ball_radius"]), float(task["target_height"]), float(domain[1])
-    d_max = max(c_star - floor - r, H - r - c_star, 1e-6)
-    v_max = max(
-        float(task["jet_speed"]), math.sqrt(2.0 * float(task["gravity"]) * max(H - 2 * r, 0.0))
-    )
-    return (E_CONST - 1.0) / d_max**2, (E_CONST - 1.0) / max(v_max, 1e-6) ** 2
+    if height_tolerance is None:
+        height_tolerance = max(c_star - floor - r, H - r - c_star, 1e-6)
+    if speed_tolerance is None:
+        speed_tolerance = max(
+            float(task["jet_speed"]),
+            math.sqrt(2.0 * float(task["gravity"]) * max(H - 2 * r, 0.0)),
+        )
+    for name, tol in (("height_tolerance", height_tolerance), ("speed_tolerance", speed_tolerance)):
+        if not (math.isfinite(tol) and tol > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {tol!r}")
+    return (E_CONST - 1.0) / height_tolerance**2, (E_CONST - 1.0) / speed_tolerance**2
 
 
 def reward_terms(

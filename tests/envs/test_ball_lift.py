@@ -45,6 +45,34 @@ def test_reward_terms_hand_computed() -> None:
     np.testing.assert_allclose(rv[:2], [1.0, 0.0], atol=1e-12)
 
 
+def test_reward_tolerances_set_the_sharpness(env) -> None:
+    """A tolerance maps that error (speed) to 0; the default 0.1 m pays a resting ball nothing
+    for height, where the seed's d_max paid it most of w_c."""
+    task = {**DEFAULT_TASK, "ball_radius": 0.05, "target_height": 0.45}
+    n_c, n_v = reward_constants(task, (1.0, 1.0), 0.15, 0.1, 2.0)
+    assert n_c == pytest.approx((math.e - 1) / 0.1**2)
+    assert n_v == pytest.approx((math.e - 1) / 2.0**2)
+    h = np.array([0.45, 0.40, 0.35, 0.20])  # at target, 5 cm, 10 cm, resting on the net
+    rc, rv = reward_terms(h, np.full(4, 0.45), np.array([0.0, 1.0, 4.0, 0.0]), n_c, n_v, 10, 1)
+    np.testing.assert_allclose(rc, [10.0, 10 * math.log(math.e - (math.e - 1) / 4), 0.0, 0.0])
+    np.testing.assert_allclose(rv, [1.0, math.log(math.e - (math.e - 1) / 4), 0.0, 1.0])
+    seed_nc, _ = reward_constants(task, (1.0, 1.0), 0.15)  # the seed's: d_max = 0.5 m
+    rest = reward_terms(h[3:], np.array([0.45]), np.zeros(1), seed_nc, n_v, 10, 1)[0]
+    assert rest[0] > 8.5  # what made the seed's task trivial
+    # The env uses its config's tolerance (default 0.1 m; speed: the seed's v_max).
+    assert make_config(None).reward_height_tolerance == 0.1
+    assert env.sim.n_c[0] == pytest.approx((math.e - 1) / 0.1**2)
+    v_max = max(DEFAULT_TASK["jet_speed"], math.sqrt(2 * 9.81 * (1 - 2 * 0.05)))
+    assert env.sim.n_v[0] == pytest.approx((math.e - 1) / v_max**2)
+    for bad in (0.0, -0.1, float("nan"), True, "0.1"):
+        with pytest.raises(ValueError, match="reward_height_tolerance"):
+            make_config({"reward_height_tolerance": bad})
+    with pytest.raises(ValueError, match="reward_speed_tolerance"):
+        make_config({"reward_speed_tolerance": -1.0})
+    with pytest.raises(ValueError, match="height_tolerance"):
+        reward_constants(task, (1.0, 1.0), 0.15, height_tolerance=0.0)
+
+
 def test_config_and_task_validation() -> None:
     with pytest.raises(ValueError, match="control_period"):
         make_config({"control_period": 0.0})
