@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from pearl_fluid.algos import losses
-from pearl_fluid.algos.sac import SAC_VARIANTS, SACNetworks, polyak_update, sac_losses
+from pearl_fluid.algos.sac import SAC_VARIANTS, SACNetworks, adam_step, polyak_update, sac_losses
 from pearl_fluid.data.buffer import TransitionBatch
 from pearl_fluid.nets.encoder import GaussianContextEncoder, GaussianPosterior
 from pearl_fluid.nets.mlp import check_sizes
@@ -194,6 +194,10 @@ class PEARLAgent:
         self.generator.manual_seed(seed + 1)
         self.num_updates = 0
         self.optimizer = self._make_optimizer()
+        # Looked up once: parameters keep their identity (loading copies into them), and
+        # walking the modules every update costs more than the Polyak step itself.
+        self._target_pairs = self.nets.target_pairs()
+        self._params = [p for g in self.optimizer.param_groups for p in g["params"]]
 
     # ---------------------------------------------------------------------------- properties
     @property
@@ -413,10 +417,11 @@ class PEARLAgent:
         total = sum(loss_terms.values())
         if kl_term is not None:
             total = total + kl_term
-        self.optimizer.zero_grad(set_to_none=True)
+        for p in self._params:  # zero_grad(set_to_none=True) without its per-call bookkeeping
+            p.grad = None
         total.backward()
-        self.optimizer.step()
-        polyak_update(*self.nets.target_pairs(), cfg.tau)
+        adam_step(self.optimizer)
+        polyak_update(*self._target_pairs, cfg.tau)
         self.num_updates += 1
         # One device->host transfer for all metrics.
         names = list(metrics)

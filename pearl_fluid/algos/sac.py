@@ -53,6 +53,84 @@ def polyak_update(
         torch._foreach_lerp_(target, online, tau)
 
 
+def _fast_adam_ok(optimizer: torch.optim.Optimizer) -> bool:
+    """Whether :func:`adam_step` may bypass ``optimizer.step()`` (plain fused Adam, float lr)."""
+    if type(optimizer) is not torch.optim.Adam:
+        return False
+    for group in optimizer.param_groups:
+        if not group.get("fused") or group.get("amsgrad") or group.get("maximize"):
+            return False
+        if group.get("capturable") or group.get("differentiable"):
+            return False
+        if group.get("decoupled_weight_decay") or isinstance(group["lr"], torch.Tensor):
+            return False
+    return True
+
+
+def adam_step(optimizer: torch.optim.Optimizer) -> None:
+    """``optimizer.step()`` for a fused Adam in as few calls as possible.
+
+    The update is exactly ``torch.optim.Adam(fused=True).step()`` (the same ``_fused_adam_``
+    kernel on the same tensors, checked in the tests), but parameter groups with equal
+    hyperparameters share ONE kernel call and ``torch.optim``'s per-step bookkeeping (hooks,
+    per-group tensor sorting) is skipped: about a tenth of a small-network SAC update on one
+    CPU thread. Anything else (another optimizer, uninitialised state on the first step,
+    parameters on several devices or dtypes, a tensor learning rate) falls back to
+    ``optimizer.step()``.
+
+    Args:
+        optimizer: the optimizer whose parameters hold this step's gradients.
+    """
+    if not _fast_adam_ok(optimizer):
+        optimizer.step()
+        return
+    state = optimizer.state
+    buckets: dict[tuple, tuple[list[torch.Tensor], ...]] = {}
+    device = dtype = None
+    for group in optimizer.param_groups:
+        beta1, beta2 = group["betas"]
+        key = (float(group["lr"]), float(beta1), float(beta2), group["weight_decay"], group["eps"])
+        lists = buckets.setdefault(key, ([], [], [], [], []))
+        for p in group["params"]:
+            if p.grad is None:
+                continue
+            st = state.get(p)
+            if not st or "exp_avg" not in st:  # first step: torch.optim initialises the state
+                optimizer.step()
+                return
+            if device is None:
+                device, dtype = p.device, p.dtype
+            elif p.device != device or p.dtype != dtype or p.grad.dtype != dtype:
+                optimizer.step()
+                return
+            lists[0].append(p)
+            lists[1].append(p.grad)
+            lists[2].append(st["exp_avg"])
+            lists[3].append(st["exp_avg_sq"])
+            lists[4].append(st["step"])
+    for (lr, beta1, beta2, weight_decay, eps), (ps, grads, m, v, steps) in buckets.items():
+        if not ps:
+            continue
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(
+            ps,
+            grads,
+            m,
+            v,
+            [],
+            steps,
+            amsgrad=False,
+            lr=lr,
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=weight_decay,
+            eps=eps,
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
+
+
 class SACNetworks(nn.Module):
     """The networks of one SAC learner (latent-conditioned when ``latent_dim > 0``).
 
@@ -182,9 +260,10 @@ def sac_losses(
     out["qf"], m = losses.twin_q_loss(nets.qf(obs, actions, z), y)
     metrics.update(m)
 
-    # Policy: critics with detached weights, so only the policy gets this gradient.
+    # Policy: critics with detached weights, so only the policy gets this gradient (and the
+    # backward runs only the minimizing critic of each row).
     pi = nets.policy(obs_zd, generator=generator)
-    min_q_new = nets.qf(obs, pi.action, z_d, detach_params=True).amin(dim=0)
+    min_q_new = nets.qf.min_q(obs, pi.action, z_d)
     out["policy"], m = losses.policy_loss(
         pi.log_prob,
         min_q_new,

@@ -78,6 +78,24 @@ class TwinQNetwork(nn.Module):
         x = _cat_inputs((obs, action, z), "TwinQNetwork")
         return self.net(x, detach_params=detach_params)
 
+    def min_q(
+        self, obs: torch.Tensor, action: torch.Tensor, z: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """``min_k Q_k(s, a, z)`` with the critic weights as constants (SAC's policy loss).
+
+        Equal in value and gradient to ``self(obs, action, z, detach_params=True).amin(0)``,
+        with the cheaper backward of :meth:`EnsembleMLP.min_detached`.
+
+        Args:
+            obs: shape (N, D).
+            action: shape (N, A).
+            z: latent, shape (N, L), or ``None`` when ``L == 0``.
+
+        Returns:
+            Shape (N, 1).
+        """
+        return self.net.min_detached(_cat_inputs((obs, action, z), "TwinQNetwork"))
+
 
 class VNetwork(nn.Module):
     """State-value network ``V(s, z)``.

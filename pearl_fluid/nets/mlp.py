@@ -6,6 +6,13 @@ matrix work is the same, but the number of Python-level operations (and autograd
 divided by ``K``, which is what dominates a small-network RL update. It can also run with its
 parameters detached (``detach_params=True``), so a loss can differentiate through the network
 to its *inputs* (SAC's policy loss through the critics) without touching the network's weights.
+
+:meth:`EnsembleMLP.min_detached` is that detached evaluation followed by the minimum over the
+members (SAC's ``min_k Q_k(s, a~)`` in the policy loss) with a hand-written backward: the
+gradient of a minimum reaches, row by row, only the member that attains it, so the backward
+pass runs each member's layers on its own arg-min rows only. For two critics that halves the
+matrix work of the policy loss's critic backward (one 256 x 256 x N product instead of two per
+hidden layer), with the same gradient as autograd's ``amin`` (ties share it equally).
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
+from torch.autograd.function import once_differentiable
 from torch.nn import functional as F
 
 #: Half-width of the uniform initialisation of output layers (rlkit/oyster's ``init_w``): small
@@ -56,6 +64,57 @@ def check_dim(value: int, name: str, minimum: int = 1) -> int:
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
     return int(value)
+
+
+def _relu_backward_(g: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """ReLU's backward from its output ``h``, in place: ``g[h <= 0] = 0`` (autograd's rule)."""
+    return torch.ops.aten.threshold_backward.grad_input(g, h, 0, grad_input=g)
+
+
+class _EnsembleMinFunction(torch.autograd.Function):
+    """``min_k f_k(x)`` over the members of a width-1 ensemble, weights held constant.
+
+    Forward as :meth:`EnsembleMLP.forward`. Backward, with ``g`` (N, 1): row ``n`` belongs to
+    the members ``k`` with ``f_k(x_n) = min``, each receiving ``g_n / count_n`` (autograd's
+    ``amin`` rule); member ``k`` then back-propagates only its rows ``R_k``:
+    ``g <- (g W_l^T) * [h_{l-1} > 0]`` on the gathered activations, ``dx[R_k] += g W_1^T``.
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, *params: torch.Tensor) -> torch.Tensor:
+        ws, bs = params[0::2], params[1::2]
+        k = ws[0].shape[0]
+        h = torch.baddbmm(bs[0], x.unsqueeze(0).expand(k, -1, -1), ws[0])
+        hidden = []
+        for w, b in zip(ws[1:], bs[1:]):
+            hidden.append(h.relu_())  # in place: the pre-activation is not needed again
+            h = torch.baddbmm(b, hidden[-1], w)
+        q_min = h.amin(dim=0)
+        ctx.save_for_backward(h == q_min, *hidden, *ws)
+        return q_min
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, g: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        saved = ctx.saved_tensors
+        n_layers = (len(saved) + 1) // 2
+        is_min, hidden, ws = saved[0], saved[1:n_layers], saved[n_layers:]
+        dx = None
+        if ctx.needs_input_grad[0]:
+            g = g / is_min.sum(dim=0)  # (N, 1): ties share the gradient equally
+            dx = g.new_zeros(g.shape[0], ws[0].shape[1])
+            for k in range(ws[0].shape[0]):
+                rows = is_min[k, :, 0].nonzero().squeeze(1)
+                if rows.numel() == 0:
+                    continue
+                gk = g.index_select(0, rows)  # (M_k, 1)
+                for layer in range(n_layers - 1, 0, -1):
+                    w = ws[layer][k]  # (in_l, out_l)
+                    # g W^T; for the width-1 output layer an outer product (broadcast multiply).
+                    gk = gk * w.t() if w.shape[1] == 1 else torch.mm(gk, w.t())
+                    _relu_backward_(gk, hidden[layer - 1][k].index_select(0, rows))
+                dx.index_add_(0, rows, torch.mm(gk, ws[0][k].t()))
+        return (dx, *([None] * len(ws) * 2))
 
 
 class MLP(nn.Module):
@@ -100,7 +159,9 @@ class MLP(nn.Module):
             Shape (..., hidden_sizes[-1]) (the input itself when there are no hidden layers).
         """
         for layer in self.hidden:
-            x = F.relu(layer(x), inplace=True)  # safe: Linear's backward keeps only its input
+            # F.linear, not layer(x): the same op without nn.Module's call overhead. In-place
+            # ReLU is safe: linear's backward keeps only its input.
+            x = F.relu(F.linear(x, layer.weight, layer.bias), inplace=True)
         return x
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -112,7 +173,7 @@ class MLP(nn.Module):
         Returns:
             Output, shape (..., out_dim).
         """
-        return self.out(self.features(x))
+        return F.linear(self.features(x), self.out.weight, self.out.bias)
 
 
 class EnsembleMLP(nn.Module):
@@ -190,3 +251,31 @@ class EnsembleMLP(nn.Module):
             # one (K, N, h) allocation per layer, measured ~13% of a 256-unit SAC update.
             h = torch.baddbmm(b, h.relu_(), w)
         return h
+
+    def min_detached(self, x: torch.Tensor) -> torch.Tensor:
+        """Minimum over the members with the parameters as constants (gradient to ``x`` only).
+
+        Equal in value and gradient to ``self(x, detach_params=True).amin(dim=0)``; on the CPU
+        the backward runs only the arg-min member of each row (see the module docstring). On
+        other devices, and without a graph, it is exactly that expression.
+
+        Args:
+            x: shared input, shape (N, in_dim).
+
+        Returns:
+            ``min_k f_k(x)``, shape (N, 1).
+
+        Raises:
+            ValueError: if the members' output width is not 1.
+        """
+        if self.out_dim != 1:
+            raise ValueError(f"min_detached needs out_dim = 1, this ensemble has {self.out_dim}")
+        if x.dim() != 2 or x.shape[-1] != self.in_dim:
+            raise ValueError(
+                f"EnsembleMLP expects input of shape (N, {self.in_dim}), got {tuple(x.shape)}"
+            )
+        if x.device.type != "cpu" or not (torch.is_grad_enabled() and x.requires_grad):
+            # The row gathers need the arg-min on the host: on a GPU the dense pass is cheaper.
+            return self(x, detach_params=True).amin(dim=0)
+        params = [t.detach() for pair in zip(self.weights, self.biases) for t in pair]
+        return _EnsembleMinFunction.apply(x, *params)

@@ -96,3 +96,53 @@ def test_twin_q_and_v_shapes_and_latent_input() -> None:
         q(obs, act)  # z missing: wrong input width
     q0 = TwinQNetwork(3, 2, 0, (8,))
     assert q0(obs, act, None).shape == (2, 6, 1)
+
+
+@pytest.mark.parametrize("hidden", [(), (7,), (5, 6, 4)])
+def test_min_detached_gradcheck_and_equals_autograd_amin(hidden: tuple[int, ...]) -> None:
+    torch.manual_seed(0)
+    net = EnsembleMLP(3, in_dim=4, out_dim=1, hidden_sizes=hidden).double()
+    x = torch.randn(9, 4, dtype=torch.float64, requires_grad=True)
+    # Hand-written backward against finite differences (float64).
+    assert torch.autograd.gradcheck(net.min_detached, (x,))
+    # ... and against autograd's amin over the detached evaluation: value and input gradient.
+    g = torch.randn(9, 1, dtype=torch.float64)
+    out = net.min_detached(x)
+    ref = net(x, detach_params=True).amin(dim=0)
+    torch.testing.assert_close(out, ref)
+    got = torch.autograd.grad(out, x, g, retain_graph=True)[0]
+    want = torch.autograd.grad(ref, x, g)[0]
+    torch.testing.assert_close(got, want)
+    # The weights are constants: no parameter gradient, none accumulated.
+    (out * g).sum().backward()
+    assert all(p.grad is None for p in net.parameters())
+
+
+def test_min_detached_ties_share_the_gradient_like_amin() -> None:
+    torch.manual_seed(0)
+    net = EnsembleMLP(2, in_dim=3, out_dim=1, hidden_sizes=(6,)).double()
+    with torch.no_grad():  # identical members: every row is a tie
+        for w, b in zip(net.weights, net.biases):
+            w[1].copy_(w[0])
+            b[1].copy_(b[0])
+    x = torch.randn(5, 3, dtype=torch.float64, requires_grad=True)
+    got = torch.autograd.grad(net.min_detached(x).sum(), x)[0]
+    want = torch.autograd.grad(net(x, detach_params=True).amin(dim=0).sum(), x)[0]
+    torch.testing.assert_close(got, want)
+    single = torch.autograd.grad(_member_forward(net, 0, x).sum(), x)[0]
+    torch.testing.assert_close(got, single)  # half from each of two equal members
+
+
+def test_min_detached_bad_input_and_no_graph() -> None:
+    net = EnsembleMLP(2, 3, 2, (4,))
+    with pytest.raises(ValueError, match="out_dim = 1"):
+        net.min_detached(torch.randn(5, 3))
+    net1 = EnsembleMLP(2, 3, 1, (4,))
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        net1.min_detached(torch.randn(5, 4))
+    x = torch.randn(5, 3)
+    with torch.no_grad():
+        torch.testing.assert_close(net1.min_detached(x), net1(x).amin(dim=0))
+    q = TwinQNetwork(2, 1, 0, (4,))
+    obs, act = torch.randn(5, 2), torch.randn(5, 1, requires_grad=True)
+    torch.testing.assert_close(q.min_q(obs, act), q(obs, act).amin(dim=0))
