@@ -49,10 +49,13 @@ Reward (the seed's form), per transition, after the step:
     r = w_c ln(e - n_c (c - c*)^2) + w_v ln(e - n_v |v|^2),   |v|^2 = vx^2 + vy^2 + (omega r)^2
 
 with both arguments clamped to [1, e], so each term lies in [0, w] and r in [0, w_c + w_v]
-(defaults w_c = 10, w_v = 1, sum 11). ``n_c = (e - 1) / d_max^2`` with
-``d_max = max(c* - f - r, H - r - c*)`` the largest reachable height error (f = ``ball_floor``);
-``n_v = (e - 1) / v_max^2`` with ``v_max = max(jet_speed, sqrt(2 g (H - 2 r)))``. Both terms are
-in ``info``.
+(defaults w_c = 10, w_v = 1, sum 11). ``n_c = (e - 1) / tol_c^2`` with tol_c =
+``reward_height_tolerance`` (default 0.1 m, about a ball diameter, below the gap between a
+resting ball and its target, so a ball on the net earns no height reward; None = the seed's
+``d_max = max(c* - f - r, H - r - c*)``, the largest reachable height error, f =
+``ball_floor``); ``n_v = (e - 1) / tol_v^2`` with tol_v = ``reward_speed_tolerance`` (default
+None = the seed's ``v_max = max(jet_speed, sqrt(2 g (H - 2 r)))``). Both terms are in
+``info``.
 
 | termination | condition |
 |---|---|

@@ -10,8 +10,11 @@ Three baselines to compare learned policies with (as in the seed's Figures 6 to 
   how far off-centre the jet hits: a ball above the target is hit off-centre (less momentum
   flux reaches it), from the side that pushes it towards the box centre; a ball at or below
   the target gets the jet right under it. A second PD loop keeps the tube nearly upright, at
-  a small angle ``k_lean * vx`` set by the ball's horizontal velocity. Gains were tuned by a
-  short sweep on four training tasks (docs/envs.md has the comparison with the others).
+  a small angle ``k_lean * vx`` against the ball's horizontal velocity. Gains were tuned by
+  short sweeps (150 steps) on four training tasks of task seed 1, not the evaluation tasks of
+  ``experiments/ball_lift/controllers.py``; docs/results.md compares it with the others. It
+  keeps the ball airborne but does not hold it at the target: the ball swings between the net
+  and the top of the box (about 14 % of the time within 5 cm of the target).
 
 Each controller has ``reset(seed)`` and ``act(obs, info) -> (2,) float32``; ``CONTROLLERS``
 maps names to factories ``factory(env=None, task=None, **kwargs)``. ``run_controller`` plays
@@ -30,9 +33,14 @@ from typing import Any
 import numpy as np
 
 
+def _sim_of(env: Any) -> Any:
+    """The ``BallLiftSim`` behind a single or vector BallLift env (None for other envs)."""
+    return getattr(getattr(env, "unwrapped", env), "sim", None)
+
+
 def _scales(env: Any) -> dict[str, float]:
     """Physical scales of BallLift's state vector (from the env, or the defaults)."""
-    sim = getattr(getattr(env, "unwrapped", env), "sim", None)
+    sim = _sim_of(env)
     if sim is None:
         return {"half_w": 0.5, "H": 1.0, "v": 4.0, "tube_v": 1.5, "angle": 0.5, "omega": 4.0,
                 "accel": 20.0, "alpha": 60.0}  # fmt: skip
@@ -124,12 +132,20 @@ class PDController:
         kd_x: horizontal derivative gain, (m/s^2) per m/s of relative velocity.
         k_off: off-centre jet offset per m of height error above the target (m/m).
         t_d: look-ahead of the height error (s): the error used is dy + t_d * vy.
+        base_offset: off-centre offset in m at zero (look-ahead) height error: a jet that
+            hits the ball's side lifts it gently, where a centred one launches it upwards.
         max_offset: largest off-centre offset in m (None = ball radius + half the outlet
-            width + 2 cm, i.e. the jet can miss the ball entirely).
+            width + 7 cm: the jet spreads to about 10 cm at the target heights, so this lets
+            it miss the ball entirely).
         k_lean: commanded tube angle per m/s of horizontal ball velocity (rad s/m).
+        k_center: commanded tube angle per m of ball offset from the box centre (rad/m):
+            positive tilts the jet towards the centre, so its sideways momentum pushes a
+            drifting ball back (without it a ball at a side wall sits there on the jet).
         kp_a: angular proportional gain, (rad/s^2) per rad.
         kd_a: angular derivative gain, (rad/s^2) per rad/s.
         max_tilt: largest commanded angle in rad (None = the tube's angle limit).
+        index: which environment of a vector env ``env`` this controller drives (its ball
+            radius and outlet width set ``max_offset``).
     """
 
     def __init__(
@@ -138,25 +154,30 @@ class PDController:
         task: Any = None,
         kp_x: float = 400.0,
         kd_x: float = 40.0,
-        k_off: float = 10.0,
+        k_off: float = 30.0,
         t_d: float = 0.3,
+        base_offset: float = 0.0,
         max_offset: float | None = None,
-        k_lean: float = -0.1,
+        k_lean: float = 0.1,
+        k_center: float = 0.0,
         kp_a: float = 150.0,
         kd_a: float = 25.0,
         max_tilt: float | None = None,
+        index: int = 0,
     ) -> None:
         self.s = _scales(env)
         self.kp_x, self.kd_x, self.k_off, self.t_d = kp_x, kd_x, k_off, t_d
-        self.k_lean = k_lean
+        self.base_offset = float(base_offset)
+        self.k_lean, self.k_center = k_lean, k_center
         self.kp_a, self.kd_a = kp_a, kd_a
         self.max_tilt = self.s["angle"] if max_tilt is None else float(max_tilt)
-        sim = getattr(getattr(env, "unwrapped", env), "sim", None)
+        sim = _sim_of(env)
         self.tube_length = float(sim.solver_config.tube_length) if sim is not None else 0.12
-        radius = float(sim.radius[0]) if sim is not None else 0.05
-        outlet = float(sim.tasks[0]["outlet_width"]) if sim is not None else 0.04
-        # Default: far enough to miss the ball entirely (ball radius + half the jet + 2 cm).
-        reach = radius + 0.5 * outlet + 0.02
+        radius = float(sim.radius[index]) if sim is not None else 0.05
+        outlet = float(sim.tasks[index]["outlet_width"]) if sim is not None else 0.04
+        # Default: far enough for the spread jet to miss the ball (ball radius + half the
+        # outlet + 7 cm; + 2 cm, the first tuning, left the ball caught on the jet's edge).
+        reach = radius + 0.5 * outlet + 0.07
         self.max_offset = reach if max_offset is None else float(max_offset)
 
     def reset(self, seed: int | None = None) -> None:
@@ -178,11 +199,14 @@ class PDController:
         # Too high -> hit the ball off-centre (less of the jet's momentum flux reaches it),
         # from the side away from the box centre so the sideways push points to the centre;
         # at or below the target -> the jet right under the ball. tanh: no chatter at x = 0.
-        off = float(np.clip(self.k_off * (dy + self.t_d * vy), 0.0, self.max_offset))
+        err = dy + self.t_d * vy
+        off = float(np.clip(self.base_offset + self.k_off * err, 0.0, self.max_offset))
         jet_ref = ball_x + off * math.tanh(ball_x / 0.05)
         accel = self.kp_x * (jet_ref - jet_x) + self.kd_x * (vx - tube_vx)
         # The angle loop keeps the tube nearly upright (a lean with the drift helped in tuning).
-        target_angle = float(np.clip(self.k_lean * vx, -self.max_tilt, self.max_tilt))
+        # CCW + tilts the jet to the left (-x): a ball right of the centre gets a positive angle.
+        lean = self.k_lean * vx + self.k_center * ball_x
+        target_angle = float(np.clip(lean, -self.max_tilt, self.max_tilt))
         alpha = self.kp_a * (target_angle - angle) - self.kd_a * omega
         a = np.array([accel / s["accel"], alpha / s["alpha"]])
         return np.clip(a, -1.0, 1.0).astype(np.float32)
@@ -234,6 +258,92 @@ def run_episode(controller: Any, env: Any, seed: int, max_steps: int | None = No
         "target_height": float(info.get("target_height", math.nan)),
         "terminated": bool(terminated),
     }
+
+
+def run_vector_episodes(
+    controllers: Sequence[Any],
+    venv: Any,
+    seed: int | Sequence[int],
+    max_steps: int | None = None,
+    render_envs: Sequence[int] = (),
+) -> list[dict]:
+    """One episode in every environment of a batched env, each with its own controller.
+
+    All environments step together (one solver launch per step for ``BallLiftVectorEnv``), so
+    this is the fast way to evaluate a controller on many tasks. Env ``i`` is reset with seed
+    ``seed + i`` (the ``BatchedEnv`` convention) or ``seed[i]`` and gives the episode a single
+    env with that task and seed gives.
+
+    Args:
+        controllers: one controller per environment (``act(obs, info)``, optional
+            ``reset(seed)``); length ``venv.num_envs``.
+        venv: a ``BatchedEnv`` (BallLift: ``info["ball_height"]`` is traced).
+        seed: reset seed of env 0 (env i gets seed + i), or one seed per env.
+        max_steps: steps per episode (None = the env's horizon).
+        render_envs: environments whose RGB frames are recorded every step (``frames``).
+
+    Returns:
+        One ``run_episode``-style dict per environment: ``actions`` (T, 2), ``rewards`` (T,),
+        ``heights`` (T + 1,) m, ``times`` (T + 1,) s, ``return``, ``target_height``,
+        ``terminated``, and for ``render_envs`` ``frames`` (list of (H, W, 3) uint8); an
+        environment that terminates early stops contributing (its arrays end there) while the
+        others go on.
+    """
+    n = int(venv.num_envs)
+    if len(controllers) != n:
+        raise ValueError(f"need one controller per env ({n}), got {len(controllers)}")
+    horizon = int(getattr(venv, "max_episode_steps", 0) or 0)
+    steps = horizon if max_steps is None else min(int(max_steps), horizon or int(max_steps))
+    if steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
+    seeds = [int(seed) + i for i in range(n)] if np.isscalar(seed) else [int(x) for x in seed]
+    if len(seeds) != n:
+        raise ValueError(f"need one seed per env ({n}), got {len(seeds)}")
+    for c, s in zip(controllers, seeds):
+        if hasattr(c, "reset"):
+            c.reset(s)
+    obs, infos = venv.reset(seed=seeds)
+    frames: dict[int, list[np.ndarray]] = {int(i): [venv.render(int(i))] for i in render_envs}
+    dt = float(getattr(getattr(venv, "sim", None), "step_duration", 1.0))
+    keys = list(obs)
+    heights = [[float(info.get("ball_height", math.nan))] for info in infos]
+    actions: list[list[np.ndarray]] = [[] for _ in range(n)]
+    rewards: list[list[float]] = [[] for _ in range(n)]
+    done = np.zeros(n, dtype=bool)
+    terminated = np.zeros(n, dtype=bool)
+    for _ in range(steps):
+        batch = np.zeros((n, 2), dtype=np.float32)
+        for i in np.flatnonzero(~done):
+            single = {k: obs[k][i] for k in keys}
+            batch[i] = controllers[i].act(single, infos[i])
+        if done.any():
+            # A finished env cannot step (no autoreset): restart it and ignore what follows.
+            for i in np.flatnonzero(done):
+                venv.reset_env(int(i), seed=seeds[i])
+        obs, r, term, trunc, infos = venv.step(batch)
+        for i in np.flatnonzero(~done):
+            actions[i].append(batch[i].copy())
+            rewards[i].append(float(r[i]))
+            heights[i].append(float(infos[i].get("ball_height", math.nan)))
+            terminated[i] = bool(term[i])
+            if int(i) in frames:
+                frames[int(i)].append(venv.render(int(i)))
+        done |= np.asarray(term, dtype=bool) | np.asarray(trunc, dtype=bool)
+    out = [
+        {
+            "actions": np.array(actions[i], dtype=np.float32).reshape(-1, 2),
+            "rewards": np.array(rewards[i]),
+            "heights": np.array(heights[i]),
+            "times": dt * np.arange(len(heights[i])),
+            "return": float(np.sum(rewards[i])),
+            "target_height": float(infos[i].get("target_height", math.nan)),
+            "terminated": bool(terminated[i]),
+        }
+        for i in range(n)
+    ]
+    for i, f in frames.items():
+        out[i]["frames"] = f
+    return out
 
 
 def grid_search_constant(

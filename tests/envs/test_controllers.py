@@ -16,8 +16,10 @@ from pearl_fluid.envs.controllers import (
     grid_search_constant,
     plot_height_trace,
     run_controller,
+    run_episode,
+    run_vector_episodes,
 )
-from tests.envs.shared import single_env
+from tests.envs.shared import single_env, vector_env
 
 
 @pytest.fixture
@@ -77,3 +79,23 @@ def test_grid_search_picks_the_best_scored_action(env) -> None:
     np.testing.assert_array_equal(c.act(None), out["best_action"])
     with pytest.raises(ValueError, match="grid"):
         grid_search_constant(env, grid=1)
+
+
+def test_run_vector_episodes_matches_single_env(env) -> None:
+    """Env i of a batch, with its own controller and seed, plays the single env's episode."""
+    venv = vector_env()
+    for i in range(venv.num_envs):
+        venv.set_task(i, DEFAULT_TASK)
+    ctrls = [PDController(venv, index=i) for i in range(venv.num_envs)]
+    eps = run_vector_episodes(ctrls, venv, seed=[5, 6, 5], max_steps=4, render_envs=(1,))
+    assert [e["actions"].shape for e in eps] == [(4, 2)] * 3
+    assert len(eps[1]["frames"]) == 5 and eps[1]["frames"][0].shape[2] == 3
+    assert "frames" not in eps[0]
+    np.testing.assert_allclose(eps[0]["heights"], eps[2]["heights"], atol=1e-4)  # same seed
+    single = run_episode(PDController(env), env, seed=6, max_steps=4)
+    np.testing.assert_allclose(eps[1]["heights"], single["heights"], atol=1e-4)
+    np.testing.assert_allclose(eps[1]["rewards"], single["rewards"], atol=1e-3)
+    with pytest.raises(ValueError, match="one controller per env"):
+        run_vector_episodes(ctrls[:2], venv, seed=0)
+    with pytest.raises(ValueError, match="one seed per env"):
+        run_vector_episodes(ctrls, venv, seed=[1, 2])
