@@ -12,6 +12,8 @@ Printed per learner:
   (replay sampling included, environment stepping and acting excluded), and its ratio to SB3;
 - interleaved: after training, the median rate over 20 alternating blocks of 25 updates per
   learner on its final buffer (the figure least sensitive to drifting machine load);
+- cpu-time: the same blocks timed by the thread's CPU time instead of the wall clock (time the
+  thread waits while other processes run is not counted: the figure to compare under load);
 - MFLOP/update: matrix-multiply work of one update, counted by
   ``torch.utils.flop_counter.FlopCounterMode`` (forward + backward matmuls; element-wise work
   and the optimizer are not counted);
@@ -198,19 +200,29 @@ def evaluate(learner, episodes: int, seed: int) -> tuple[float, float]:
     return float(np.mean(returns)), float(np.std(returns))
 
 
-def interleaved_rates(learners, rounds: int, block: int, device: torch.device) -> list[float]:
+def interleaved_rates(
+    learners, rounds: int, block: int, device: torch.device
+) -> tuple[list[float], list[float]]:
     """Median updates/s of each learner over ``rounds`` alternating blocks of ``block`` updates
-    on its final replay buffer: the speed comparison least sensitive to drifting load."""
+    on its final replay buffer: the speed comparison least sensitive to drifting load.
+
+    Returns:
+        ``(wall, cpu)``: per learner, the median rate by wall-clock time and by this thread's
+        CPU time (``time.thread_time``, which does not count time the thread spent descheduled
+        by other processes: the figure to compare on a loaded machine).
+    """
     rates: list[list[float]] = [[] for _ in learners]
+    cpu_rates: list[list[float]] = [[] for _ in learners]
     for _ in range(rounds):
         for i, lr in enumerate(learners):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             for _ in range(block):
                 lr.update_once()
             if device.type == "cuda":
                 torch.cuda.synchronize()
             rates[i].append(block / (time.perf_counter() - t0))
-    return [float(np.median(r)) for r in rates]
+            cpu_rates[i].append(block / max(time.thread_time() - c0, 1e-9))
+    return [float(np.median(r)) for r in rates], [float(np.median(r)) for r in cpu_rates]
 
 
 def count_flops(learner) -> float:
@@ -277,22 +289,23 @@ def main() -> None:
     for lr in learners:
         mean, std = evaluate(lr, args.eval_episodes, seed=10_000 + args.seed)
         rows.append((lr, mean, std, lr.updates / lr.update_time, count_flops(lr)))
-    speeds = interleaved_rates(learners, SPEED_ROUNDS, SPEED_BLOCK, device)
-    sb3_rate, sb3_speed = rows[0][3], speeds[0]
+    speeds, cpu_speeds = interleaved_rates(learners, SPEED_ROUNDS, SPEED_BLOCK, device)
+    sb3_rate, sb3_speed, sb3_cpu = rows[0][3], speeds[0], cpu_speeds[0]
     print(
         f"\n{ENV_ID}, {args.steps} steps, seed {args.seed}, device {device}, 1 torch thread, "
         f"matmul peak {peak / 1e9:.1f} GFLOP/s (256^3 float32)"
     )
     header = (
         f"{'learner':<14} {'eval return':>16} {'updates/s':>10} {'vs SB3':>7} "
-        f"{'interleaved':>11} {'vs SB3':>7} {'MFLOP/update':>13} {'peak share':>11} {'wall s':>8}"
+        f"{'interleaved':>11} {'vs SB3':>7} {'cpu-time':>8} {'vs SB3':>7} "
+        f"{'MFLOP/update':>13} {'peak share':>11} {'wall s':>8}"
     )
     print(header)
     print("-" * len(header))
-    for (lr, mean, std, rate, flops), speed in zip(rows, speeds):
+    for (lr, mean, std, rate, flops), speed, cpu in zip(rows, speeds, cpu_speeds):
         print(
             f"{lr.name:<14} {mean:>8.1f} +- {std:<5.1f} {rate:>10.1f} {rate / sb3_rate:>6.2f}x "
-            f"{speed:>11.1f} {speed / sb3_speed:>6.2f}x "
+            f"{speed:>11.1f} {speed / sb3_speed:>6.2f}x {cpu:>8.1f} {cpu / sb3_cpu:>6.2f}x "
             f"{flops / 1e6:>13.1f} {flops * speed / peak:>10.0%} {wall[lr.name]:>8.1f}"
         )
     if args.figure is not None:
