@@ -73,10 +73,10 @@ def adam_step(optimizer: torch.optim.Optimizer) -> None:
     The update is exactly ``torch.optim.Adam(fused=True).step()`` (the same ``_fused_adam_``
     kernel on the same tensors, checked in the tests), but parameter groups with equal
     hyperparameters share ONE kernel call and ``torch.optim``'s per-step bookkeeping (hooks,
-    per-group tensor sorting) is skipped: about a tenth of a small-network SAC update on one
-    CPU thread. Anything else (another optimizer, uninitialised state on the first step,
-    parameters on several devices or dtypes, a tensor learning rate) falls back to
-    ``optimizer.step()``.
+    per-group tensor sorting) is skipped: 358 -> 215-230 us per step for the benchmark's
+    2 x 256 networks on one CPU thread (hot cache), ~1.5 % of its update. Anything else
+    (another optimizer, uninitialised state on the first step, parameters on several devices
+    or dtypes, a tensor learning rate) falls back to ``optimizer.step()``.
 
     Args:
         optimizer: the optimizer whose parameters hold this step's gradients.
