@@ -7,11 +7,15 @@
 # on one thread here; oyster's 300x3 / 200x3 at 16 x 256: about 2), learning rate 1e-3
 # everywhere (oyster: 3e-4), a discount of 0.9 for the 20-step horizon, reward scale 10
 # (oyster: 100, which made the posterior's KL explode at this budget), next observations in the
-# context, 100 initial steps per task. Kept from oyster: 80 training tasks (at 6,000 updates the
-# held-out return was -15.8 with 20 tasks, -10.4 with 80) and PEARL's Gaussian encoder with KL
-# 0.1: its prior samples are the exploration of the first meta-test trajectory (the
-# deterministic encoder's prior is z = 0 for every task, so nothing explores). The meta-test
-# runs K = 8 trajectories: PEARL's return keeps improving up to k = 4-5.
+# context, 100 initial steps per task, KL weight 0.01 (oyster: 0.1; with 0.1 the posterior of a
+# 64-transition context kept a variance of about 0.4 per latent dimension and encoded the goal
+# less precisely). Kept from oyster: 80 training tasks (at 6,000 updates the held-out return
+# was -15.8 with 20 tasks, -10.4 with 80) and PEARL's Gaussian encoder: its prior samples are
+# the exploration (the deterministic encoder's prior is z = 0 for every task, so nothing
+# explores). The meta-test runs K = 8 trajectories, the first 4 with a fresh z ~ prior each
+# (num_exp_traj_eval, oyster uses 5 on its sparse point robot): the encoder is trained on
+# prior-z context, and a posterior of 4 exploration trajectories locates the goal far better
+# than one (measured in docs/pearl.md).
 defaults:
   - override /task: point_goal
 
@@ -26,6 +30,7 @@ algo:
   qf_lr: 1.0e-3
   vf_lr: 1.0e-3
   context_lr: 1.0e-3
+  kl_lambda: 0.01
 encoder:
   latent_dim: 5
   hidden_sizes: [128, 128]
@@ -54,3 +59,4 @@ train:
 meta_test:
   num_tasks: 20
   num_episodes: 8
+  num_exp_traj_eval: 4

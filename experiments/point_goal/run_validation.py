@@ -54,7 +54,7 @@ def train(root: Path, algo: str, seed: int, overrides: list[str]) -> dict[str, A
         overrides: extra Hydra overrides (the same for every algorithm).
 
     Returns:
-        ``summary.json`` of the run, plus ``process_wall_s`` when trained here.
+        ``summary.json`` of the run.
     """
     run_dir = root / f"{algo}_s{seed}"
     if (run_dir / "summary.json").exists():
@@ -72,10 +72,9 @@ def train(root: Path, algo: str, seed: int, overrides: list[str]) -> dict[str, A
             ]
         )
     )
-    summary["process_wall_s"] = time.perf_counter() - t0
     print(
         f"trained {algo} seed {seed}: {summary['grad_steps']} grad steps, "
-        f"{summary['wall_time_s']:.0f} s",
+        f"{summary['wall_time_s']:.0f} s in the run, {time.perf_counter() - t0:.0f} s in all",
         flush=True,
     )
     return summary
@@ -114,6 +113,12 @@ def evaluate(run_dir: Path, eval_seeds: list[int], k: int) -> np.ndarray:
     return np.asarray(out, dtype=np.float64)
 
 
+def exploration_trajectories(run_dir: Path, eval_seed: int, k: int) -> int:
+    """``num_exp_traj_eval`` of a run's meta-test (written by :func:`evaluate`)."""
+    file = run_dir / f"meta_test_k{k}_seed{eval_seed}" / "meta_test.json"
+    return int(json.loads(file.read_text())["num_exp_traj_eval"])
+
+
 def main() -> None:
     """Train, meta-test, print the table (and draw the figures)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -136,11 +141,14 @@ def main() -> None:
             summary = train(args.root, algo, seed, args.overrides)
             r = evaluate(args.root / f"{algo}_s{seed}", args.eval_seeds, args.k)
             per_seed.append(r.mean(axis=(0, 1)))  # (K,) mean over eval seeds and goals
-            walls.append(summary.get("process_wall_s", summary["wall_time_s"]))
+            walls.append(summary["wall_time_s"])  # inside the run (summary.json)
             grads.append(summary["grad_steps"])
             curves.append(read_metrics(args.root / f"{algo}_s{seed}" / "metrics.csv"))
         by_k = np.asarray(per_seed)  # (seeds, K)
         table[algo] = {
+            "num_exp_traj_eval": exploration_trajectories(
+                args.root / f"{algo}_s{seeds[0]}", args.eval_seeds[0], args.k
+            ),
             "seeds": seeds,
             "by_k": by_k.mean(axis=0),
             "by_k_std": by_k.std(axis=0),
@@ -149,13 +157,13 @@ def main() -> None:
             "grad_steps": grads,
             "curves": curves,
         }
-    ks = sorted({0, 1, 2, args.k - 1})
+    ks = range(args.k)  # every trajectory k = 1..K
     print(
         f"\nheld-out goals, K = {args.k}, eval seeds {args.eval_seeds}; overrides {args.overrides}"
     )
     print(
         "| algo | " + " | ".join(f"k={k + 1}" for k in ks) + " | k=K by training seed | "
-        "spread (std) | grad steps | wall (s) |"
+        "spread (std) | grad steps | wall_time_s |"
     )
     print("|---|" + "---|" * (len(ks) + 4))
     for algo, t in table.items():
@@ -185,7 +193,7 @@ def main() -> None:
             f"{a} ({len(t['seeds'])} seeds)": {
                 "return_by_episode": t["by_k"].tolist(),
                 "return_by_episode_std": t["by_k_std"].tolist(),
-                "num_exp_traj_eval": 1,
+                "num_exp_traj_eval": t["num_exp_traj_eval"],
             }
             for a, t in table.items()
         }
@@ -197,7 +205,7 @@ def main() -> None:
         compare_runs(
             {f"{a} seed {s}": c for a, t in table.items() for s, c in zip(t["seeds"], t["curves"])},
             args.figures / "point_goal_learning.png",
-            title="point_goal: held-out return during training (k = 3)",
+            title="point_goal: held-out return during training (k = 3, 1 exploration traj.)",
         )
         print(f"figures in {args.figures}")
 

@@ -1,13 +1,16 @@
 """Learning test on point_goal with a CI-sized budget: the three algorithms, same protocol.
 
-Holds at this budget: the oracle (true goal in the observation) clearly beats context-free SAC
-on held-out goals, so the budget and the meta-test protocol separate informed from uninformed
-policies. The trainer issue's PEARL target (>= 90 % of the oracle and clearly above SAC) needs
-far more than a CI budget: PEARL adapts only after about 10,000 gradient steps on 80 tasks
-(docs/pearl.md, "Validation": there it beats SAC by about 9 but reaches only about 57 % of
-the oracle's return, 49 % averaged over three training seeds). Here it is a strict expected
-failure, which turns into a failure to look at as soon as PEARL meets it at this budget.
-The networks are narrowed to 64 x 2 so the three runs fit in about a minute on 2 cores.
+The protocol is the experiment's (K = 8 trajectories, the first 4 with a fresh z ~ prior each,
+then z ~ posterior). Holds at this budget: the oracle (true goal in the observation) clearly
+beats context-free SAC on held-out goals, so the budget and the protocol separate informed from
+uninformed policies. The trainer issue's PEARL target (>= 90 % of the oracle, read for negative
+returns as at most 1/0.9 of its cost, and clearly above SAC) is not met even with the full
+budget: docs/pearl.md, "Validation", measures PEARL at -5.96 (3 training seeds, 12,000 gradient
+steps on 80 tasks) against the oracle's -4.56 and SAC's -16.51, i.e. 0.909 of the way from
+standing still to the oracle but 1.31 x the oracle's cost (the threshold is 1.11 x). At this
+budget (750 steps) PEARL does not adapt yet (k = 8 about -17). The PEARL test is therefore a
+strict expected failure, which turns into a failure to look at as soon as PEARL meets it here.
+The networks are narrowed to 64 x 2 so the three runs fit in about 20-40 s on 2 cores.
 """
 
 from __future__ import annotations
@@ -35,7 +38,9 @@ BUDGET = (
     "train.eval_every=100",
     "train.checkpoint_every=100",
     "meta_test.num_tasks=10",
-    "meta_test.num_episodes=3",
+    # The experiment's protocol: K = 8 trajectories, the first 4 with a fresh z ~ prior each.
+    "meta_test.num_episodes=8",
+    "meta_test.num_exp_traj_eval=4",
 )
 
 
@@ -68,10 +73,13 @@ def test_pearl_adapts_to_within_90_percent_of_the_oracle(returns: dict) -> None:
 
 def test_returns_by_episode_follow_the_protocol(returns: dict) -> None:
     for res in returns.values():
-        assert len(res["return_by_episode"]) == 3 and res["num_exp_traj_eval"] == 1
+        assert len(res["return_by_episode"]) == 8 and res["num_exp_traj_eval"] == 4
     # Without context every trajectory k runs the same deterministic policy from the same
-    # start; PEARL's trajectories after the first act on an inferred z instead of the prior's.
+    # start. PEARL's exploration trajectories (k = 1..4) each draw a fresh prior z, and the later
+    # ones act on an inferred z instead of a prior sample.
     for algo in ("sac", "sac_oracle"):
         by_k = returns[algo]["return_by_episode"]
         assert max(by_k) - min(by_k) < 1e-4, (algo, by_k)
-    assert returns["pearl"]["return_by_episode"][0] != returns["pearl"]["return_by_episode"][1]
+    by_k = returns["pearl"]["return_by_episode"]
+    assert len(set(by_k[:4])) == 4, by_k
+    assert by_k[3] != by_k[4], by_k
