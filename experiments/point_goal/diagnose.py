@@ -13,7 +13,7 @@ prints, for k = 1..K trajectories of context:
 - the first trajectory's spread: the angle of the prior trajectory's end point over tasks
   (an exploration check: prior samples should send the robot to different parts of the arc).
 
-Usage (2-core CPU; about 20 s for a 80 + 20 task checkpoint)::
+Usage (2-core CPU; 10-20 s for an 80 + 20 task checkpoint)::
 
     OMP_NUM_THREADS=1 .venv/bin/python experiments/point_goal/diagnose.py /tmp/pg/pearl
 """
