@@ -62,7 +62,9 @@ def test_oracle_clearly_beats_context_free_sac_on_held_out_goals(returns: dict) 
     assert oracle > -16.0  # staying at the origin scores -20
 
 
-@pytest.mark.xfail(strict=True, reason="PEARL target not met yet (docs/pearl.md, Validation)")
+@pytest.mark.xfail(
+    strict=True, reason="PEARL target not met (full budget -5.96, threshold -5.07; docs/pearl.md)"
+)
 def test_pearl_adapts_to_within_90_percent_of_the_oracle(returns: dict) -> None:
     # Returns are negative: >= 90 % of the oracle's performance means at most 1/0.9 its cost.
     pearl = returns["pearl"]["return_posterior"]
