@@ -177,6 +177,10 @@ class MetaTestConfig:
     num_exp_traj_eval: int | None = None  # trajectories with z ~ prior (None = train's)
     deterministic: bool = True  # mean action of the policy (z is still sampled)
     seed: int | None = None  # task sampling seed (None = task.test_seed or train_seed)
+    # Family kwargs merged over the checkpoint's task.params, e.g. {test_jelly_prob: 1.0} for an
+    # unseen-material group; empty = the trained family exactly. Only the sampled tasks change:
+    # the agent and its observation adapter come from the checkpoint unchanged.
+    task_params: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -269,7 +273,7 @@ def _check(ok: bool, key: str, value: Any, allowed: str) -> None:
         raise ValueError(f"config error: {key}={value!r} is invalid; allowed: {allowed}")
 
 
-_FREE_FORM = ("sim.solver", "task.params", "play")
+_FREE_FORM = ("sim.solver", "task.params", "meta_test.task_params", "play")
 
 
 def _check_keys(cfg: DictConfig, schema: DictConfig, prefix: str) -> None:

@@ -179,12 +179,19 @@ def write_task_rows(path: str | Path, tasks: Sequence[TaskParams], returns: np.n
 
 
 def _run_config(saved_yaml: str, cfg: DictConfig) -> DictConfig:
-    """The checkpoint's config with the current ``meta_test``/``render``/``logger``/``seed``."""
+    """The checkpoint's config with the current ``meta_test``/``render``/``logger``/``seed``.
+
+    ``meta_test.task_params`` (if any) is merged over the checkpoint's ``task.params``: the same
+    trained agent meets a changed family (e.g. an unseen material), everything else unchanged.
+    """
     from pearl_fluid.config import Config
 
     base = OmegaConf.merge(OmegaConf.structured(Config), yaml.safe_load(saved_yaml))
     for key in ("meta_test", "render", "logger", "seed", "device", "checkpoint", "run_dir"):
         base[key] = cfg[key]
+    overrides = cfg.meta_test.get("task_params") or {}
+    if overrides:
+        base.task.params = OmegaConf.merge(base.task.params, overrides)
     return base
 
 
@@ -296,6 +303,7 @@ def meta_test(
         "checkpoint": str(file),
         "iteration": int(state["state"]["iteration"]),
         "split": split,
+        "task_params": OmegaConf.to_container(cfg.meta_test.task_params, resolve=True),
         **res,
     }
     out["per_task"] = [

@@ -95,6 +95,21 @@ def test_meta_test_before_training_returns_finite_numbers(tmp_path: Path) -> Non
     assert all(math.isfinite(r) for r in out["return_by_episode"])
     assert (tmp_path / "test" / "meta_test.json").is_file()
     assert (tmp_path / "test" / "adaptation.png").is_file()
+    # The same checkpoint meets a changed family (issue 7's unseen-material group works so):
+    # meta_test.task_params overrides the trained family's kwargs, here the goal radius.
+    for radius in (1.0, 2.5):
+        moved = meta_test(
+            _cfg(
+                tmp_path / f"r{radius}",
+                f"checkpoint={tmp_path / 'run'}",
+                f"+meta_test.task_params.radius={radius}",
+            )
+        )
+        goals = [
+            math.hypot(t["params"]["goal_x"], t["params"]["goal_y"]) for t in moved["per_task"]
+        ]
+        assert goals == pytest.approx([radius] * 2)
+        assert moved["task_params"] == {"radius": radius}
 
 
 def test_resume_continues_exactly(tmp_path: Path) -> None:
