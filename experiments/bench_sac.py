@@ -21,6 +21,11 @@ Printed per learner:
   matrix-multiply rate (256 x 256 x 256 float32, best of several runs): how close the update
   gets to the ceiling set by its matrix work.
 
+Rows ``pf ... bf16`` are the same learners with ``AgentConfig(matmul_dtype="bfloat16")``: the
+update's matrix products in bf16 under ``torch.autocast`` (float32 weights, optimizer and
+losses), which CPUs with AMX / AVX-512 BF16 run several times faster. Their peak share is still
+against the float32 peak, so it can exceed 100 %. ``--no-bf16`` skips them.
+
 The variants: ``pf v_target`` is PEARL's SAC (V target network, reward scale 5 = entropy
 temperature 0.2, policy mean/std regularizers 1e-3); ``pf twin_auto`` is SAC v2 like SB3
 (twin target critics, automatic temperature, reward scale 1, no regularizers).
@@ -38,6 +43,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -240,6 +246,9 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
     parser.add_argument("--figure", type=Path, help="write the training curves to this PNG")
+    parser.add_argument(
+        "--no-bf16", action="store_true", help="skip the bf16 mixed-precision rows (pf ... bf16)"
+    )
     args = parser.parse_args()
     if args.quick:
         args.steps, args.eval_episodes = 2_000, 3
@@ -273,6 +282,11 @@ def main() -> None:
             args.device,
         ),
     ]
+    if not args.no_bf16:
+        # Mixed precision (AgentConfig.matmul_dtype): bf16 products, float32 weights and losses.
+        for lr in list(learners[1:]):
+            cfg = dataclasses.replace(lr.agent.cfg, matmul_dtype="bfloat16")
+            learners.append(PFLearner(f"{lr.name} bf16", cfg, args.steps, args.seed, args.device))
     wall = {lr.name: 0.0 for lr in learners}
     done = 0
     while done < args.steps:
@@ -296,7 +310,7 @@ def main() -> None:
         f"matmul peak {peak / 1e9:.1f} GFLOP/s (256^3 float32)"
     )
     header = (
-        f"{'learner':<14} {'eval return':>16} {'updates/s':>10} {'vs SB3':>7} "
+        f"{'learner':<19} {'eval return':>16} {'updates/s':>10} {'vs SB3':>7} "
         f"{'interleaved':>11} {'vs SB3':>7} {'cpu-time':>8} {'vs SB3':>7} "
         f"{'MFLOP/update':>13} {'peak share':>11} {'wall s':>8}"
     )
@@ -304,7 +318,7 @@ def main() -> None:
     print("-" * len(header))
     for (lr, mean, std, rate, flops), speed, cpu in zip(rows, speeds, cpu_speeds):
         print(
-            f"{lr.name:<14} {mean:>8.1f} +- {std:<5.1f} {rate:>10.1f} {rate / sb3_rate:>6.2f}x "
+            f"{lr.name:<19} {mean:>8.1f} +- {std:<5.1f} {rate:>10.1f} {rate / sb3_rate:>6.2f}x "
             f"{speed:>11.1f} {speed / sb3_speed:>6.2f}x {cpu:>8.1f} {cpu / sb3_cpu:>6.2f}x "
             f"{flops / 1e6:>13.1f} {flops * speed / peak:>10.0%} {wall[lr.name]:>8.1f}"
         )

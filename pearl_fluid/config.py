@@ -96,6 +96,7 @@ class AlgoConfig:
     alpha_lr: float = 3e-4  # temperature learning rate (twin_target_auto_alpha only)
     init_alpha: float = 1.0  # initial temperature (twin_target_auto_alpha only)
     target_entropy: float | None = None  # auto-alpha target (None = -action_dim)
+    matmul_dtype: str = "float32"  # "bfloat16": bf16 matrix products in the update (autocast)
 
 
 @dataclass
@@ -312,6 +313,12 @@ def validate(cfg: DictConfig) -> None:
         "algo.sac_variant",
         cfg.algo.sac_variant,
         " | ".join(SAC_VARIANTS),
+    )
+    _check(
+        cfg.algo.matmul_dtype in ("float32", "bfloat16"),
+        "algo.matmul_dtype",
+        cfg.algo.matmul_dtype,
+        "float32 | bfloat16",
     )
     _check(cfg.sim.arch in ARCHS, "sim.arch", cfg.sim.arch, " | ".join(ARCHS))
     _check(cfg.sim.default_fp in ("f32", "f64"), "sim.default_fp", cfg.sim.default_fp, "f32|f64")

@@ -33,6 +33,9 @@ __all__ = ["AgentConfig", "GaussianPosterior", "PEARLAgent"]
 
 logger = logging.getLogger(__name__)
 
+#: ``AgentConfig.matmul_dtype`` -> the autocast dtype of the update's forward (None = off).
+MATMUL_DTYPES = {"float32": None, "bfloat16": torch.bfloat16}
+
 #: Config fields that fix the shapes of the networks (must match when loading a checkpoint).
 ARCHITECTURE_FIELDS = (
     "latent_dim",
@@ -73,6 +76,11 @@ class AgentConfig:
         target_entropy: ``H_target`` of the auto-alpha variant; ``None`` = ``-action_dim``.
         seed: seeds network initialisation and the agent's sampling generator; ``None`` draws
             both from torch's global generator (so ``torch.manual_seed`` also fixes them).
+        matmul_dtype: ``"float32"`` (default) or ``"bfloat16"``: the update's forward pass
+            runs under ``torch.autocast`` with bf16 matrix products (float32 weights, optimizer
+            state, network outputs and losses; mixed precision, not in oyster). On CPUs with
+            AMX or AVX-512 BF16 this makes the products several times faster
+            (docs/algorithms.md, "Speed"); elsewhere it can be slower. Acting is float32.
     """
 
     latent_dim: int = 5
@@ -96,6 +104,7 @@ class AgentConfig:
     init_alpha: float = 1.0
     target_entropy: float | None = None
     seed: int | None = None
+    matmul_dtype: str = "float32"
 
     def validate(self) -> None:
         """Raise ``ValueError`` / ``TypeError`` naming the first invalid field."""
@@ -119,6 +128,10 @@ class AgentConfig:
             raise ValueError(f"sac_variant must be one of {SAC_VARIANTS}, got {self.sac_variant!r}")
         if not self.init_alpha > 0:
             raise ValueError(f"init_alpha must be > 0, got {self.init_alpha}")
+        if self.matmul_dtype not in MATMUL_DTYPES:
+            raise ValueError(
+                f"matmul_dtype must be one of {tuple(MATMUL_DTYPES)}, got {self.matmul_dtype!r}"
+            )
 
     def architecture(self) -> dict[str, Any]:
         """The shape-defining fields as plain Python values (stored in checkpoints)."""
@@ -378,9 +391,36 @@ class PEARLAgent:
         n = self._check_batch(batch, context)
         t = batch.obs.shape[0]
         dev = self.device
-        obs, actions, rewards, next_obs, terminals = (
-            x.to(dev, torch.float32).reshape(n, -1) for x in batch
-        )
+        flat = tuple(x.to(dev, torch.float32).reshape(n, -1) for x in batch)
+        autocast_dtype = MATMUL_DTYPES[self.cfg.matmul_dtype]
+        with torch.autocast(
+            dev.type, dtype=autocast_dtype or torch.bfloat16, enabled=autocast_dtype is not None
+        ):
+            total, metrics = self._total_loss(flat, context, t)
+        for p in self._params:  # zero_grad(set_to_none=True) without its per-call bookkeeping
+            p.grad = None
+        total.backward()
+        adam_step(self.optimizer)
+        polyak_update(*self._target_pairs, self.cfg.tau)
+        self.num_updates += 1
+        # One device->host transfer for all metrics.
+        names = list(metrics)
+        values = torch.stack([metrics[k].float() for k in names]).tolist()
+        return dict(zip(names, values))
+
+    def _total_loss(
+        self, flat: tuple[torch.Tensor, ...], context: torch.Tensor | None, t: int
+    ) -> tuple[torch.Tensor, losses.Metrics]:
+        """The summed loss of one update (every network's, plus the KL) and its metrics.
+
+        Args:
+            flat: obs, actions, rewards, next_obs, terminals of the batch, each (T * B, ...).
+            context: (T, N, C) or ``None``.
+            t: number of tasks T.
+        """
+        obs, actions, rewards, next_obs, terminals = flat
+        n = obs.shape[0]
+        dev = self.device
         metrics: losses.Metrics = {}
         z_flat = None
         kl_term = None
@@ -417,16 +457,7 @@ class PEARLAgent:
         total = sum(loss_terms.values())
         if kl_term is not None:
             total = total + kl_term
-        for p in self._params:  # zero_grad(set_to_none=True) without its per-call bookkeeping
-            p.grad = None
-        total.backward()
-        adam_step(self.optimizer)
-        polyak_update(*self._target_pairs, cfg.tau)
-        self.num_updates += 1
-        # One device->host transfer for all metrics.
-        names = list(metrics)
-        values = torch.stack([metrics[k].float() for k in names]).tolist()
-        return dict(zip(names, values))
+        return total, metrics
 
     # ---------------------------------------------------------------------------- checkpoint
     def state_dict(self) -> dict[str, Any]:

@@ -173,7 +173,9 @@ class MLP(nn.Module):
         Returns:
             Output, shape (..., out_dim).
         """
-        return F.linear(self.features(x), self.out.weight, self.out.bias)
+        # Back to the input's dtype: under bf16 autocast the layers run in bf16 but what leaves
+        # the network (log probs, losses) is computed in float32; a no-op otherwise.
+        return F.linear(self.features(x), self.out.weight, self.out.bias).to(x.dtype)
 
 
 class EnsembleMLP(nn.Module):
@@ -250,7 +252,7 @@ class EnsembleMLP(nn.Module):
             # In-place ReLU is safe (baddbmm's backward does not need its output) and saves
             # one (K, N, h) allocation per layer, measured ~13% of a 256-unit SAC update.
             h = torch.baddbmm(b, h.relu_(), w)
-        return h
+        return h.to(x.dtype)  # float32 out of a bf16-autocast forward (see MLP.forward)
 
     def min_detached(self, x: torch.Tensor) -> torch.Tensor:
         """Minimum over the members with the parameters as constants (gradient to ``x`` only).
@@ -274,8 +276,10 @@ class EnsembleMLP(nn.Module):
             raise ValueError(
                 f"EnsembleMLP expects input of shape (N, {self.in_dim}), got {tuple(x.shape)}"
             )
-        if x.device.type != "cpu" or not (torch.is_grad_enabled() and x.requires_grad):
-            # The row gathers need the arg-min on the host: on a GPU the dense pass is cheaper.
+        dense = x.device.type != "cpu" or torch.is_autocast_enabled("cpu")
+        if dense or not (torch.is_grad_enabled() and x.requires_grad):
+            # The row gathers need the arg-min on the host: on a GPU the dense pass is cheaper;
+            # under autocast the hand-written backward would mix bf16 and float32 operands.
             return self(x, detach_params=True).amin(dim=0)
         params = [t.detach() for pair in zip(self.weights, self.biases) for t in pair]
         return _EnsembleMinFunction.apply(x, *params)

@@ -306,6 +306,7 @@ def agent_config(cfg: DictConfig) -> AgentConfig:
         policy_pre_activation_reg=float(a.policy_pre_activation_reg),
         init_alpha=float(a.init_alpha),
         target_entropy=None if a.target_entropy is None else float(a.target_entropy),
+        matmul_dtype=str(a.matmul_dtype),
         seed=int(cfg.seed),
     )
 

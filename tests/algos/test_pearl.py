@@ -168,12 +168,35 @@ def test_act_posterior_and_prior() -> None:
     assert torch.equal(det.prior(2).var, torch.zeros(2, 5))
 
 
+@pytest.mark.parametrize("variant", ["v_target", "twin_target_auto_alpha"])
+def test_bfloat16_matmuls_track_the_float32_update(variant: str) -> None:
+    # Mixed precision: bf16 products, float32 weights / optimizer / losses. From the same seed
+    # and batches the losses of the first updates agree to bf16 rounding, the float32 master
+    # weights stay float32 and move by nearly the same steps.
+    buf = _buffer()
+    a32 = _agent(seed=3, sac_variant=variant)
+    a16 = _agent(seed=3, sac_variant=variant, matmul_dtype="bfloat16")
+    m32, m16 = _steps(a32, buf, 3, seed=1), _steps(a16, buf, 3, seed=1)
+    for r32, r16 in zip(m32, m16):
+        assert r32.keys() == r16.keys()
+        for key in ("losses/qf1", "losses/policy", "q/mean"):
+            assert r16[key] == pytest.approx(r32[key], rel=0.05, abs=0.02), key
+    p0, p32, p16 = _params(_agent(seed=3, sac_variant=variant)), _params(a32), _params(a16)
+    for name, w in p16.items():
+        assert w.dtype == torch.float32, name
+        step32, step16 = p32[name] - p0[name], w - p0[name]
+        if step32.abs().max() > 0:
+            assert torch.linalg.norm(step16 - step32) < 0.3 * torch.linalg.norm(step32), name
+
+
 def test_bad_input() -> None:
     buf = _buffer()
     rng = np.random.default_rng(0)
     agent = _agent()
     batch = buf.sample(range(T), 8, rng)
     ctx = buf.sample_context(range(T), 4, rng)
+    with pytest.raises(ValueError, match="matmul_dtype"):
+        _agent(matmul_dtype="float16")
     with pytest.raises(ValueError, match="context of shape"):
         agent.update(batch, None)
     with pytest.raises(ValueError, match="for a batch of 3 tasks"):
