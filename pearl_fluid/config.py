@@ -29,6 +29,7 @@ from omegaconf import DictConfig, OmegaConf
 ALGOS = ("pearl", "sac", "sac_oracle")
 LOGGER_MODES = ("disabled", "offline", "online")
 SAC_VARIANTS = ("v_target", "twin_target_auto_alpha")
+MATMUL_DTYPES = ("float32", "bfloat16")  # AgentConfig.matmul_dtype (torch-free copy)
 ARCHS = ("cpu", "cuda", "auto")
 
 
@@ -315,10 +316,10 @@ def validate(cfg: DictConfig) -> None:
         " | ".join(SAC_VARIANTS),
     )
     _check(
-        cfg.algo.matmul_dtype in ("float32", "bfloat16"),
+        cfg.algo.matmul_dtype in MATMUL_DTYPES,
         "algo.matmul_dtype",
         cfg.algo.matmul_dtype,
-        "float32 | bfloat16",
+        " | ".join(MATMUL_DTYPES),
     )
     _check(cfg.sim.arch in ARCHS, "sim.arch", cfg.sim.arch, " | ".join(ARCHS))
     _check(cfg.sim.default_fp in ("f32", "f64"), "sim.default_fp", cfg.sim.default_fp, "f32|f64")

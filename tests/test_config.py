@@ -117,3 +117,15 @@ def test_wrong_type_fails_at_compose_time() -> None:
 def test_out_of_range_values_name_the_key(override: str, key: str) -> None:
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
         validate(compose([override]))
+
+
+def test_torch_free_name_lists_match_the_rl_core() -> None:
+    # config.py keeps its own copies so that composing a config never imports torch.
+    from pearl_fluid import config
+    from pearl_fluid.algos import pearl, sac
+
+    assert config.SAC_VARIANTS == sac.SAC_VARIANTS
+    assert tuple(pearl.MATMUL_DTYPES) == config.MATMUL_DTYPES
+    validate(compose(["algo.matmul_dtype=bfloat16"]))
+    with pytest.raises(ValueError, match=r"algo\.matmul_dtype"):
+        validate(compose(["algo.matmul_dtype=float16"]))
