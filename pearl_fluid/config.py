@@ -115,10 +115,15 @@ class AEConfig:
     """Convolutional auto-encoder of the sampled velocity field (Dict observations only).
 
     Trained once, on the fields collected during the initial collection, then frozen: the
-    observation of the agent is concat(state, encode(field)).
+    observation of the agent is concat(state, encode(field)). ``mode="pool"`` is the raw-field
+    ablation: no auto-encoder, the field (per-channel scaled as the AE's input) average-pooled
+    to a ``pool_shape`` grid and flattened (C x rows x cols numbers); ``enabled=false`` drops
+    the field.
     """
 
     enabled: bool = True  # False: drop the field, the agent sees the state vector only
+    mode: str = "conv"  # "conv": encode(field) (latent_dim numbers) | "pool": pooled raw field
+    pool_shape: list[int] = field(default_factory=lambda: [4, 4])  # mode=pool: rows, cols
     latent_dim: int = 16  # size of encode(field)
     max_fields: int = 4096  # at most this many fields (sub-sampled) train the auto-encoder
     epochs: int = 20  # passes over the collected fields
