@@ -7,7 +7,9 @@ the agent sees:
 - ``Dict`` observations (BallLift: ``"state"`` and ``"field"``) become
   ``concat(vector entries, encode(field / scale))``, where ``encode`` is the conv auto-encoder
   of the RL core, trained once on fields from the initial collection and then frozen
-  (``ae.enabled=false`` drops the field instead);
+  (``ae.enabled=false`` drops the field instead). ``ae.mode=pool`` (the raw-field ablation)
+  replaces ``encode`` by :func:`pool_field`: the scaled field averaged over blocks to an
+  ``ae.pool_shape`` grid and flattened; ``scale`` still comes from the initial collection;
 - ``algo=sac_oracle`` appends ``family.oracle_features(task)``.
 
 Runtime set-up (torch threads, seeds, Taichi) lives in :func:`init_runtime`, called by entry
@@ -31,6 +33,53 @@ from pearl_fluid.data.buffer import MultiTaskReplayBuffer
 from pearl_fluid.tasks import TaskFamily, TaskParams, make_task_family
 
 FIELD_KEY = "field"  # Dict-observation entry encoded by the auto-encoder
+AE_MODES = ("conv", "pool")  # ae.mode: auto-encoder latent | block-averaged raw field
+
+
+def pool_field(field: np.ndarray, shape: Sequence[int]) -> np.ndarray:
+    """Average-pool fields over non-overlapping blocks to a ``shape`` grid and flatten.
+
+    Args:
+        field: (N, C, H, W) fields (any units; the pooled values keep them).
+        shape: (rows, cols) of the grid; each must divide H resp. W.
+
+    Returns:
+        (N, C * rows * cols) float32, channel-major (``pooled.reshape(N, C, rows, cols)``
+        is the grid); cell (i, j) is the mean over rows ``i*H/rows .. (i+1)*H/rows - 1`` and
+        columns ``j*W/cols .. (j+1)*W/cols - 1``.
+
+    Raises:
+        ValueError: not a 4-d batch, or a grid that does not divide the field.
+    """
+    f = np.asarray(field, dtype=np.float32)
+    if f.ndim != 4:
+        raise ValueError(f"field must be (N, C, H, W), got shape {f.shape}")
+    n, c, h, w = f.shape
+    rows, cols = check_pool_shape(shape, (c, h, w))
+    blocks = f.reshape(n, c, rows, h // rows, cols, w // cols)
+    return blocks.mean(axis=(3, 5), dtype=np.float64).astype(np.float32).reshape(n, -1)
+
+
+def check_pool_shape(shape: Sequence[int], field_shape: Sequence[int]) -> tuple[int, int]:
+    """Validate ``ae.pool_shape`` against a (C, H, W) field; returns (rows, cols).
+
+    Raises:
+        ValueError: not two integers >= 1 that divide H and W.
+    """
+    vals = list(shape)
+    _, h, w = (int(s) for s in field_shape)
+    if (
+        len(vals) != 2
+        or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in vals)
+        or min(vals) < 1
+        or h % vals[0]
+        or w % vals[1]
+    ):
+        raise ValueError(
+            f"ae.pool_shape must be [rows, cols], integers >= 1 dividing the field's "
+            f"{h} x {w} cells, got {vals}"
+        )
+    return int(vals[0]), int(vals[1])
 
 
 def init_runtime(cfg: DictConfig, taichi: bool | None = None) -> None:
@@ -122,6 +171,10 @@ class ObsAdapter:
         self.ae_trained = False
         self.field_scale: np.ndarray | None = None
         self.ae_cfg = dict(ae_cfg or {})
+        self.mode = str(self.ae_cfg.get("mode", "conv"))
+        if self.mode not in AE_MODES:
+            raise ValueError(f"ae.mode must be one of {AE_MODES}, got {self.mode!r}")
+        self.pool_shape: tuple[int, int] | None = None
         if isinstance(space, spaces.Box):
             self.vector_keys: list[str] = []
             self.base_dim = int(np.prod(space.shape))
@@ -137,14 +190,23 @@ class ObsAdapter:
                 self.field_shape = tuple(int(s) for s in space[FIELD_KEY].shape)
                 if len(self.field_shape) != 3:
                     raise ValueError(f"field must be (C, H, W), got shape {self.field_shape}")
-                self.base_dim += int(self.ae_cfg.get("latent_dim", 16))
+                if self.mode == "pool":
+                    self.pool_shape = check_pool_shape(
+                        self.ae_cfg.get("pool_shape", (4, 4)), self.field_shape
+                    )
+                    self.base_dim += self.field_shape[0] * self.pool_shape[0] * self.pool_shape[1]
+                else:
+                    self.base_dim += int(self.ae_cfg.get("latent_dim", 16))
         else:
             raise TypeError(f"observation space must be Box or Dict, got {type(space).__name__}")
         self.dim = self.base_dim + self.oracle_dim
 
     @property
     def needs_ae(self) -> bool:
-        """True while a field must be encoded but the auto-encoder is not trained yet."""
+        """True while a field must be encoded but :meth:`fit` has not run yet.
+
+        (``mode=pool`` too: its per-channel scale comes from the initial collection.)
+        """
         return self.field_shape is not None and not self.ae_trained
 
     def _build_ae(self) -> torch.nn.Module:
@@ -157,20 +219,24 @@ class ObsAdapter:
         return model.to(self.device)
 
     def fit(self, fields: np.ndarray, generator: np.random.Generator) -> dict[str, float]:
-        """Train the field auto-encoder once, then freeze it.
+        """Train the field auto-encoder once, then freeze it (``mode=pool``: the scale only).
 
         Args:
             fields: (N, C, H, W) sampled velocity fields (vx, vy in m/s, mass in kg/m).
             generator: NumPy generator (shuffling, held-out split).
 
         Returns:
-            The auto-encoder's training metrics (train / validation MSE).
+            The auto-encoder's training metrics (train / validation MSE); ``mode=pool``:
+            ``ae/n_fields``, the number of fields the scale was measured on.
         """
-        from pearl_fluid.algos.ae_train import AETrainConfig, train_autoencoder
-
         fields = np.asarray(fields, dtype=np.float32)
         # Per-channel scale so velocity (m/s) and mass (kg/m) channels weigh alike in the MSE.
         self.field_scale = (fields.std(axis=(0, 2, 3)) + 1e-6).astype(np.float32)
+        if self.mode == "pool":
+            self.ae_trained = True
+            return {"ae/n_fields": float(len(fields))}
+        from pearl_fluid.algos.ae_train import AETrainConfig, train_autoencoder
+
         known = {f.name for f in dataclasses.fields(AETrainConfig)}
         kwargs = {k: v for k, v in self.ae_cfg.items() if k in known}
         self.ae = self._build_ae()
@@ -204,9 +270,12 @@ class ObsAdapter:
                     raise RuntimeError("the field auto-encoder is not trained yet")
                 field = np.asarray(obs[FIELD_KEY], dtype=np.float32)
                 field = field / self.field_scale[None, :, None, None]
-                with torch.no_grad():
-                    latent = self.ae.encode(torch.from_numpy(field).to(self.device))
-                parts.append(latent.cpu().numpy().astype(np.float32))
+                if self.pool_shape is not None:
+                    parts.append(pool_field(field, self.pool_shape))
+                else:
+                    with torch.no_grad():
+                        latent = self.ae.encode(torch.from_numpy(field).to(self.device))
+                    parts.append(latent.cpu().numpy().astype(np.float32))
         else:
             arr = np.asarray(obs, dtype=np.float32)
             n = arr.shape[0]
