@@ -1,12 +1,28 @@
-"""Compare finished BallLift meta-training runs: a table and two figures for docs/results.md.
+"""Compare finished BallLift meta-training runs: tables and two figures for docs/results.md.
 
-Reads each run directory's ``summary.json`` (its final meta-test on held-out simulators) and
-``metrics.csv`` (periodic evaluation), and prints per run: the algorithm and seed, env and
-gradient steps, wall time, the held-out meta-test return by trajectory k = 1..K, after
-adaptation as a share of the maximum return (11 per step), and the ratio to the random-action
-reference (``--random``, the held-out mean of ``experiments/ball_lift/controllers.py``).
-``--figures DIR`` draws the held-out evaluation return against env steps for every run
-(``meta_learning_curves.png``) and the meta-test return against k (``meta_adaptation.png``).
+Reads each run directory's ``summary.json`` (its final meta-test on the held-out simulators:
+the **outside** group, at least one parameter outside the training ranges), the meta-tests of
+the other groups when they exist (``<run>/meta_test_inside/meta_test.json``: new draws inside
+the training ranges; ``<run>/meta_test_jelly/meta_test.json``: the unseen material; both
+written by ``pearl-fluid-test``, commands in experiments/ball_lift/README.md) and
+``metrics.csv`` (periodic evaluation during training). Prints:
+
+1. per run: algorithm and seed, env and gradient steps, wall time, the outside group's return
+   by trajectory k = 1..K, after adaptation (k = K) as a share of the maximum return (11 per
+   step) and as a multiple of the random-action reference;
+2. per algorithm and group: the number of seeds, the mean over seeds of the return before
+   inference (k = 1, z from the prior for PEARL) and after (k = K), the spread of the latter
+   over seeds (sample std, and min - max), its share of the maximum and the multiple of
+   random (``--random-inside`` / ``--random``: the train / held-out means of
+   ``experiments/ball_lift/controllers.py``, measured on other simulators: indicative);
+3. the learning targets of issue 7 on the inside group (PEARL >= 90 % of the maximum,
+   >= 1.5 x random, above ``sac`` by more than the seed spread, within 10 % of ``sac_oracle``),
+   each marked met / not met.
+
+``--figures DIR`` draws ``meta_learning_curves.png`` (held-out evaluation return after
+adaptation against env steps, one colour per algorithm, one line per seed) and
+``meta_adaptation.png`` (one panel per group: return against k, mean over seeds, the band
+min - max over seeds). ``--json FILE`` writes every number.
 
 Usage::
 
@@ -18,26 +34,175 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import defaultdict
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from pearl_fluid.train.logging import read_metrics
-from pearl_fluid.train.plots import adaptation_curve, compare_runs
 
 #: The reward's bound per step: w_c + w_v = 10 + 1 (BallLiftConfig defaults).
 MAX_REWARD_PER_STEP = 11.0
+#: Meta-test groups: name -> (sub-directory of the run with ``meta_test.json``, or None for the
+#: run's own final meta-test in ``summary.json``; description).
+GROUPS = {
+    "inside": ("meta_test_inside", "inside the training ranges (split=train, new draws)"),
+    "outside": (None, "held-out split (>= 1 parameter outside the ranges)"),
+    "jelly": ("meta_test_jelly", "unseen material (jelly, parameters inside the ranges)"),
+}
+ALGOS = ("pearl", "sac", "sac_oracle")
+COLORS = {"pearl": "tab:blue", "sac": "tab:orange", "sac_oracle": "tab:green"}
 
 
-def load_run(run_dir: Path) -> dict:
-    """The summary, config horizon and metrics rows of one finished run."""
+def load_run(run_dir: Path) -> dict[str, Any]:
+    """The summary, metrics rows and meta-test results (by group) of one finished run."""
     summary_path = run_dir / "summary.json"
     if not summary_path.is_file():
         raise FileNotFoundError(f"{run_dir} has no summary.json (not a finished run?)")
     summary = json.loads(summary_path.read_text())
     if "meta_test" not in summary:
         raise ValueError(f"{summary_path} has no meta_test entry")
-    return {"summary": summary, "rows": read_metrics(run_dir / "metrics.csv")}
+    groups = {}
+    for name, (sub, _) in GROUPS.items():
+        if sub is None:
+            groups[name] = summary["meta_test"]
+        elif (run_dir / sub / "meta_test.json").is_file():
+            groups[name] = json.loads((run_dir / sub / "meta_test.json").read_text())
+    return {"summary": summary, "rows": read_metrics(run_dir / "metrics.csv"), "groups": groups}
+
+
+def group_stats(runs: dict[str, dict], max_return: float, randoms: dict) -> list[dict]:
+    """Per algorithm and group: seeds, before / after means, spread over seeds."""
+    out = []
+    by_algo: dict[str, list[dict]] = defaultdict(list)
+    for run in runs.values():
+        by_algo[run["summary"]["algo"]].append(run)
+    for algo in sorted(by_algo, key=lambda a: ALGOS.index(a) if a in ALGOS else 99):
+        for group in GROUPS:
+            have = [r for r in by_algo[algo] if group in r["groups"]]
+            if not have:
+                continue
+            before = np.array([r["groups"][group]["return_by_episode"][0] for r in have])
+            after = np.array([r["groups"][group]["return_posterior"] for r in have])
+            n_tasks = {len(r["groups"][group].get("returns", [])) for r in have}
+            k = {len(r["groups"][group]["return_by_episode"]) for r in have}
+            rnd = randoms.get(group)
+            out.append(
+                {
+                    "algo": algo,
+                    "group": group,
+                    "seeds": [int(r["summary"]["seed"]) for r in have],
+                    "tasks": sorted(n_tasks),
+                    "K": sorted(k),
+                    "before_mean": float(before.mean()),
+                    "after_mean": float(after.mean()),
+                    "after_std": float(after.std(ddof=1)) if len(after) > 1 else None,
+                    "after_min": float(after.min()),
+                    "after_max": float(after.max()),
+                    "after_by_seed": after.tolist(),
+                    "share_of_max": float(after.mean() / max_return),
+                    "x_random": None if rnd is None else float(after.mean() / rnd),
+                }
+            )
+    return out
+
+
+def targets(stats: list[dict], max_return: float, random_inside: float) -> list[dict]:
+    """Issue 7's learning targets on the inside group (empty where a run is missing)."""
+    s = {(r["algo"], r["group"]): r for r in stats}
+    p, b, o = (s.get((a, "inside")) for a in ALGOS)
+    if p is None:
+        return []
+    rows = [
+        ("PEARL >= 90 % of the maximum", p["after_mean"] >= 0.9 * max_return,
+         f"{p['share_of_max']:.1%}"),
+        ("PEARL >= 1.5 x random", p["after_mean"] >= 1.5 * random_inside,
+         f"{p['after_mean'] / random_inside:.2f} x"),
+    ]  # fmt: skip
+    if b is not None:
+        spread = max(x["after_std"] or 0.0 for x in (p, b))
+        rows.append(
+            ("PEARL above sac by more than the seed spread",
+             p["after_mean"] - b["after_mean"] > spread,
+             f"{p['after_mean'] - b['after_mean']:+.0f} vs spread {spread:.0f}")
+        )  # fmt: skip
+    if o is not None:
+        rows.append(
+            ("PEARL within 10 % of sac_oracle", p["after_mean"] >= 0.9 * o["after_mean"],
+             f"{p['after_mean'] / o['after_mean']:.2f} x sac_oracle")
+        )  # fmt: skip
+    return [{"target": t, "met": bool(m), "value": v} for t, m, v in rows]
+
+
+def _fmt(x: float | None, spec: str = ".0f") -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
+def plot_learning(runs: dict[str, dict], path: Path) -> Path:
+    """Held-out evaluation return after adaptation vs env steps, colour = algorithm."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
+    styles = ("-", "--", ":", "-.")
+    for label, run in runs.items():
+        s = run["summary"]
+        key = "eval/test_return_posterior"
+        pts = [(r["env_steps"], r[key]) for r in run["rows"] if r.get(key) is not None]
+        if pts:
+            x, y = zip(*pts)
+            ax.plot(x, y, marker="o", markersize=3, label=label, color=COLORS.get(s["algo"]),
+                    ls=styles[int(s["seed"]) % len(styles)])  # fmt: skip
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("held-out return, after adaptation")
+    ax.set_title("BallLift meta-training (CPU preset), 4 held-out tasks x 2 episodes", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_adaptation(runs: dict[str, dict], path: Path) -> Path:
+    """Return vs trajectory k per group: mean over seeds, band = min - max over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = [g for g in GROUPS if any(g in r["groups"] for r in runs.values())]
+    fig, axes = plt.subplots(1, len(groups), figsize=(3.6 * len(groups), 3.4), dpi=110,
+                             sharey=True, squeeze=False)  # fmt: skip
+    for ax, group in zip(axes[0], groups):
+        for algo in ALGOS:
+            ys = [
+                np.asarray(r["groups"][group]["return_by_episode"], dtype=float)
+                for r in runs.values()
+                if r["summary"]["algo"] == algo and group in r["groups"]
+            ]
+            if not ys or len({len(y) for y in ys}) != 1:
+                continue
+            y = np.stack(ys)
+            k = np.arange(1, y.shape[1] + 1)
+            ax.plot(k, y.mean(0), marker="o", color=COLORS[algo], label=f"{algo} ({len(ys)})")
+            if len(ys) > 1:
+                ax.fill_between(k, y.min(0), y.max(0), color=COLORS[algo], alpha=0.15)
+        ax.axvspan(0.5, 1.5, color="grey", alpha=0.12)
+        ax.set_title(GROUPS[group][1], fontsize=8)
+        ax.set_xlabel("trajectory k on the new task (k = 1: z ~ prior)", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel("meta-test return (mean over seeds)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def main() -> None:
@@ -47,8 +212,14 @@ def main() -> None:
     parser.add_argument(
         "--random", type=float, default=482.0, help="held-out return of random actions"
     )
+    parser.add_argument(
+        "--random-inside", type=float, default=372.0, help="train-split return of random actions"
+    )
     parser.add_argument("--figures", type=Path, default=None, help="write the PNGs here")
+    parser.add_argument("--json", type=Path, default=None, help="write every number here")
     args = parser.parse_args()
+    if args.horizon < 1 or args.random <= 0 or args.random_inside <= 0:
+        parser.error("--horizon must be >= 1 and the random references > 0")
     runs = {}
     for d in args.runs:
         run = load_run(d)
@@ -57,7 +228,7 @@ def main() -> None:
     max_return = MAX_REWARD_PER_STEP * args.horizon
     header = (
         f"{'run':<16} {'env steps':>9} {'grad steps':>10} {'wall min':>8} "
-        f"{'meta-test by k (held-out)':>28} {'% of max':>8} {'x random':>8}"
+        f"{'meta-test by k (held-out)':>28} {'% of max':>8} {'x random':>8} {'groups':>20}"
     )
     print(header)
     print("-" * len(header))
@@ -68,21 +239,60 @@ def main() -> None:
         print(
             f"{label:<16} {s['env_steps']:>9} {s['grad_steps']:>10} "
             f"{s['wall_time_s'] / 60:>8.1f} {by_k:>28} {after / max_return:>8.1%} "
-            f"{after / args.random:>8.2f}"
+            f"{after / args.random:>8.2f} {','.join(run['groups']):>20}"
         )
+    randoms = {"inside": args.random_inside, "outside": args.random}
+    stats = group_stats(runs, max_return, randoms)
+    print()
+    print(
+        f"{'algo':<11} {'group':<8} {'seeds':<8} {'before k=1':>10} {'after k=K':>10} "
+        f"{'std seeds':>9} {'min - max':>11} {'% of max':>8} {'x random':>8}"
+    )
+    for r in stats:
+        print(
+            f"{r['algo']:<11} {r['group']:<8} {','.join(map(str, r['seeds'])):<8} "
+            f"{r['before_mean']:>10.0f} {r['after_mean']:>10.0f} {_fmt(r['after_std']):>9} "
+            f"{r['after_min']:>5.0f}-{r['after_max']:<5.0f} {r['share_of_max']:>8.1%} "
+            f"{_fmt(r['x_random'], '.2f'):>8}"
+        )
+    checks = targets(stats, max_return, args.random_inside)
+    if checks:
+        print("\nissue 7 targets (inside group):")
+        for c in checks:
+            print(f"  {'met    ' if c['met'] else 'NOT met'}  {c['target']}: {c['value']}")
+    figures = {}
     if args.figures is not None:
         args.figures.mkdir(parents=True, exist_ok=True)
-        curves = compare_runs(
-            {k: r["rows"] for k, r in runs.items()},
-            args.figures / "meta_learning_curves.png",
-            title="BallLift, held-out simulators, after adaptation",
-        )
-        adapt = adaptation_curve(
-            {k: r["summary"]["meta_test"] for k, r in runs.items()},
-            args.figures / "meta_adaptation.png",
-            title="BallLift meta-test on held-out simulators",
-        )
-        print(f"figures: {curves}, {adapt}")
+        figures["curves"] = str(plot_learning(runs, args.figures / "meta_learning_curves.png"))
+        figures["adapt"] = str(plot_adaptation(runs, args.figures / "meta_adaptation.png"))
+        print(f"figures: {figures['curves']}, {figures['adapt']}")
+    if args.json is not None:
+        payload = {
+            "command": "python experiments/ball_lift/compare.py " + " ".join(sys.argv[1:]),
+            "max_return": max_return,
+            "random": randoms,
+            "runs": {
+                k: {
+                    "run_dir": str(d),
+                    "wall_time_s": r["summary"]["wall_time_s"],
+                    "groups": {
+                        g: {
+                            "return_by_episode": m["return_by_episode"],
+                            "return_posterior": m["return_posterior"],
+                            "protocol": m.get("protocol"),
+                        }
+                        for g, m in r["groups"].items()
+                    },
+                }
+                for (k, r), d in zip(runs.items(), args.runs)
+            },
+            "stats": stats,
+            "targets": checks,
+            "figures": figures,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(payload, indent=2))
+        print(f"json: {args.json}")
 
 
 if __name__ == "__main__":
