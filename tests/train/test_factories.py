@@ -100,3 +100,37 @@ def test_default_config_keeps_the_auto_encoder_layout() -> None:
     assert conv.dim == 5 + 16 and conv.needs_ae
     pool = compose(["ae=pool"]).ae
     assert pool.mode == "pool" and list(pool.pool_shape) == [4, 4]
+
+
+@pytest.mark.slow
+def test_ball_lift_meta_train_with_the_pooled_field(taichi_cpu, tmp_path) -> None:
+    from pearl_fluid.train import checkpoint as ck
+    from pearl_fluid.train.meta_train import meta_train
+
+    tiny = [
+        "debug=default",
+        "task=ball_lift",
+        "ae=pool",
+        "ae.pool_shape=[2,4]",
+        "ae.max_fields=16",
+        "task.num_train_tasks=2",
+        "task.num_test_tasks=1",
+        "task.max_episode_steps=8",
+        "train.num_iterations=1",
+        "train.num_initial_steps=16",
+        "train.num_steps_prior=8",
+        "train.num_extra_rl_steps_posterior=8",
+        "train.num_eval_test_tasks=1",
+        "meta_test.num_tasks=1",
+        "logger.video=false",
+        "logger.plots=false",
+        f"run_dir={tmp_path / 'run'}",
+    ]
+    summary = meta_train(compose(tiny))
+    assert np.isfinite(summary["meta_test"]["return_by_episode"]).all()
+    state = ck.load_checkpoint(tmp_path / "run")
+    adapter = state["adapter"]
+    # 11 state entries + 3 channels x 2 x 4 cells; no auto-encoder weights
+    assert state["agent"]["obs_dim"] == adapter["dim"] == 11 + 3 * 2 * 4
+    assert adapter["ae_trained"] and adapter["ae"] is None
+    assert np.all(adapter["field_scale"] > 0)
