@@ -108,6 +108,9 @@ class EncoderConfig:
     hidden_sizes: list[int] = field(default_factory=lambda: [200, 200, 200])
     use_information_bottleneck: bool = True  # stochastic z with KL to the prior
     use_next_obs_in_context: bool = False  # context transition = (s, a, r[, s'])
+    # Rank r of an extra U U^T term in each factor's precision: 0 = PEARL's diagonal factors;
+    # > 0 = full-covariance posterior (not in oyster; docs/pearl.md, "Encoder precision").
+    precision_rank: int = 0
 
 
 @dataclass
@@ -387,6 +390,20 @@ def validate(cfg: DictConfig) -> None:
         "meta_test.num_exp_traj_eval",
         mt.num_exp_traj_eval,
         "null or an integer >= 0",
+    )
+    e = cfg.encoder
+    _check(
+        0 <= e.precision_rank <= e.latent_dim,
+        "encoder.precision_rank",
+        e.precision_rank,
+        f"an integer in [0, encoder.latent_dim = {e.latent_dim}]",
+    )
+    _check(
+        e.precision_rank == 0 or e.use_information_bottleneck,
+        "encoder.precision_rank",
+        e.precision_rank,
+        "0 with encoder.use_information_bottleneck=false (a low-rank precision needs the "
+        "Gaussian factors)",
     )
     for key, value in (("meta_test.split", mt.split), ("render.split", cfg.render.split)):
         _check(value in ("train", "test"), key, value, "train | test")

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import torch
 
+from pearl_fluid.nets.encoder import kl_to_standard_normal
+
 Metrics = dict[str, torch.Tensor]
 
 
@@ -183,18 +185,19 @@ def alpha_loss(
 
 
 def kl_loss(
-    mean: torch.Tensor, var: torch.Tensor, kl_lambda: float
+    mean: torch.Tensor, var: torch.Tensor, kl_lambda: float, log_det: torch.Tensor | None = None
 ) -> tuple[torch.Tensor, Metrics]:
-    """Information bottleneck ``lambda sum_t KL(N(mean_t, var_t) || N(0, I))`` (oyster sums
+    """Information bottleneck ``lambda sum_t KL(N(mean_t, Sigma_t) || N(0, I))`` (oyster sums
     over the tasks of the meta-batch).
 
     Args:
         mean: posterior means, shape (T, L).
-        var: posterior variances, shape (T, L).
+        var: posterior (marginal) variances, shape (T, L).
         kl_lambda: ``lambda`` (PEARL: 0.1).
+        log_det: ``log det Sigma_t``, shape (T,), for a full covariance; ``None`` = diagonal.
 
     Returns:
         ``(loss, {"encoder/kl"})`` where the metric is the mean KL per task (nats).
     """
-    kl = 0.5 * (var + mean.pow(2) - 1.0 - var.log()).sum(dim=-1)  # (T,)
+    kl = kl_to_standard_normal(mean, var, log_det)  # (T,)
     return kl_lambda * kl.sum(), {"encoder/kl": kl.detach().mean()}

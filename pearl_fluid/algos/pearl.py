@@ -44,6 +44,7 @@ ARCHITECTURE_FIELDS = (
     "sac_variant",
     "use_information_bottleneck",
     "use_next_obs_in_context",
+    "encoder_precision_rank",
 )
 
 
@@ -69,6 +70,9 @@ class AgentConfig:
         sac_variant: ``"v_target"`` (PEARL) or ``"twin_target_auto_alpha"`` (SAC v2).
         use_information_bottleneck: Gaussian posterior with KL (True) or deterministic z.
         use_next_obs_in_context: context transitions include ``s'`` (False).
+        encoder_precision_rank: rank of the extra precision term of each encoder factor
+            (0 = PEARL's diagonal factors; > 0 = full-covariance posterior, not in oyster;
+            ``pearl_fluid.nets.encoder``).
         policy_mean_reg: weight of ``mean(mu^2)`` in the policy loss (1e-3).
         policy_std_reg: weight of ``mean(log sigma^2)`` (1e-3).
         policy_pre_activation_reg: weight of ``mean(sum u^2)`` (0).
@@ -98,6 +102,7 @@ class AgentConfig:
     sac_variant: str = "v_target"
     use_information_bottleneck: bool = True
     use_next_obs_in_context: bool = False
+    encoder_precision_rank: int = 0
     policy_mean_reg: float = 1e-3
     policy_std_reg: float = 1e-3
     policy_pre_activation_reg: float = 0.0
@@ -124,6 +129,14 @@ class AgentConfig:
         for name in ("kl_lambda", "policy_mean_reg", "policy_std_reg", "policy_pre_activation_reg"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        r = self.encoder_precision_rank
+        if isinstance(r, bool) or not isinstance(r, int) or not 0 <= r <= self.latent_dim:
+            raise ValueError(
+                f"encoder_precision_rank must be an int in [0, latent_dim={self.latent_dim}], "
+                f"got {r!r}"
+            )
+        if r and not self.use_information_bottleneck:
+            raise ValueError("encoder_precision_rank > 0 needs use_information_bottleneck=True")
         if self.sac_variant not in SAC_VARIANTS:
             raise ValueError(f"sac_variant must be one of {SAC_VARIANTS}, got {self.sac_variant!r}")
         if not self.init_alpha > 0:
@@ -201,6 +214,7 @@ class PEARLAgent:
                     self.latent_dim,
                     cfg.encoder_hidden_sizes,
                     cfg.use_information_bottleneck,
+                    cfg.encoder_precision_rank,
                 ).to(self.device)
         # The agent's own sampling generator (policy noise, z samples): saved in checkpoints.
         self.generator = torch.Generator(device=self.device)
@@ -428,7 +442,9 @@ class PEARLAgent:
             posterior = self.encoder(context.to(dev, torch.float32))
             if self.cfg.use_information_bottleneck:
                 z = posterior.rsample(self.generator)
-                kl_term, m = losses.kl_loss(posterior.mean, posterior.var, self.cfg.kl_lambda)
+                kl_term, m = losses.kl_loss(
+                    posterior.mean, posterior.var, self.cfg.kl_lambda, posterior.log_det
+                )
                 metrics.update(m)
                 metrics["encoder/var_mean"] = posterior.var.detach().mean()
             else:
@@ -493,7 +509,8 @@ class PEARLAgent:
                 raise ValueError(f"checkpoint has {key}={state[key]}, this agent {mine}")
         theirs = state["config"]
         for key, mine in self.cfg.architecture().items():
-            other = theirs.get(key)
+            # Fields added after a checkpoint was written take their (old-behaviour) default.
+            other = theirs.get(key, getattr(AgentConfig, key, None))
             other = [int(x) for x in other] if key.endswith("hidden_sizes") and other else other
             if other != mine:
                 raise ValueError(f"checkpoint has {key}={other!r}, this agent {mine!r}")

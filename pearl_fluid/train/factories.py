@@ -370,6 +370,7 @@ def agent_config(cfg: DictConfig) -> AgentConfig:
         sac_variant=str(a.sac_variant),
         use_information_bottleneck=bool(e.use_information_bottleneck),
         use_next_obs_in_context=bool(e.use_next_obs_in_context),
+        encoder_precision_rank=int(e.precision_rank) if a.use_context else 0,
         policy_mean_reg=float(a.policy_mean_reg),
         policy_std_reg=float(a.policy_std_reg),
         policy_pre_activation_reg=float(a.policy_pre_activation_reg),

@@ -227,17 +227,22 @@ def infer_z(
     """
     prior = agent.prior(len(contexts))
     means, variances = prior.mean.clone(), prior.var.clone()
+    # Full-covariance posteriors (encoder precision_rank > 0) also carry a square root of the
+    # covariance; the prior's is diag(sqrt(var)).
+    scales = torch.diag_embed(prior.var.sqrt()) if agent.cfg.encoder_precision_rank else None
     lengths = {len(c) for c in contexts if c is not None and len(c)}
     have = [i for i, c in enumerate(contexts) if c is not None and len(c)]
-    if have:
-        if len(lengths) == 1:  # same length: one batched encoder call
-            post = agent.infer_posterior(torch.from_numpy(np.stack([contexts[i] for i in have])))
-            means[have], variances[have] = post.mean, post.var
-        else:
-            for i in have:
-                post = agent.infer_posterior(torch.from_numpy(contexts[i][None]))
-                means[i], variances[i] = post.mean[0], post.var[0]
-    return agent.sample_z(type(prior)(means, variances), deterministic=deterministic)
+    if len(lengths) == 1:  # same length: one batched encoder call
+        groups = [(have, np.stack([contexts[i] for i in have]))]
+    else:
+        groups = [([i], contexts[i][None]) for i in have]
+    for rows, ctx in groups:
+        post = agent.infer_posterior(torch.from_numpy(ctx))
+        means[rows], variances[rows] = post.mean, post.var
+        if scales is not None:
+            scales[rows] = post.scale
+    posterior = type(prior)(means, variances, scales)
+    return agent.sample_z(posterior, deterministic=deterministic)
 
 
 @dataclass

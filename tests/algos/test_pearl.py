@@ -63,8 +63,9 @@ def _params(agent: PEARLAgent) -> dict[str, torch.Tensor]:
         {"sac_variant": "twin_target_auto_alpha"},
         {"latent_dim": 0},
         {"use_information_bottleneck": False, "use_next_obs_in_context": True},
+        {"encoder_precision_rank": 2},
     ],
-    ids=["pearl", "auto_alpha", "sac", "deterministic_next_obs"],
+    ids=["pearl", "auto_alpha", "sac", "deterministic_next_obs", "low_rank_precision"],
 )
 def test_update_metrics_and_parameters_move(kw: dict) -> None:
     buf = _buffer()
@@ -244,4 +245,24 @@ def test_cuda_update_and_cpu_reload() -> None:
     z = cpu.prior(2).mean
     np.testing.assert_allclose(
         agent.act(obs, z.cuda(), True), cpu.act(obs, z, True), rtol=1e-5, atol=1e-6
+    )
+
+
+def test_checkpoint_without_precision_rank_loads_as_diagonal() -> None:
+    # Checkpoints written before encoder_precision_rank existed hold no such key.
+    state = _agent().state_dict()
+    del state["config"]["encoder_precision_rank"]
+    _agent(seed=1).load_state_dict(state)
+    with pytest.raises(ValueError, match="encoder_precision_rank"):
+        _agent(encoder_precision_rank=1).load_state_dict(state)
+
+
+def test_low_rank_posterior_samples_follow_its_covariance() -> None:
+    agent = _agent(encoder_precision_rank=2)
+    ctx = _buffer().sample_context(range(T), 8, np.random.default_rng(0))
+    post = agent.infer_posterior(ctx)
+    z = torch.stack([agent.sample_z(post) for _ in range(4000)])  # (4000, T, L)
+    cov = torch.einsum("ntl,ntm->tlm", z - post.mean, z - post.mean) / len(z)
+    torch.testing.assert_close(
+        cov, post.scale @ post.scale.mT, atol=0.05 * post.var.max(), rtol=0.1
     )

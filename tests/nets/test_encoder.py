@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import pytest
 import torch
-from torch.distributions import Normal, kl_divergence
+from torch.distributions import MultivariateNormal, Normal, kl_divergence
 
 from pearl_fluid.nets.encoder import (
     GaussianContextEncoder,
     GaussianPosterior,
     kl_to_standard_normal,
     product_of_gaussians,
+    product_of_low_rank_gaussians,
 )
 
 
@@ -107,3 +108,71 @@ def test_bad_context() -> None:
         enc(torch.zeros(3, 5))
     with pytest.raises(TypeError, match=r"torch\.Tensor"):
         enc([[0.0] * 5])
+
+
+def test_low_rank_product_matches_dense_information_form() -> None:
+    torch.manual_seed(0)
+    t, n, l, r = 3, 6, 4, 2
+    mu = torch.randn(t, n, l, dtype=torch.float64)
+    var = torch.rand(t, n, l, dtype=torch.float64) + 0.2
+    u = torch.randn(t, n, l, r, dtype=torch.float64)
+    post = product_of_low_rank_gaussians(mu, var, u)
+    lam = torch.diag_embed(1.0 / var) + u @ u.mT  # (T, N, L, L) factor precisions
+    cov = torch.linalg.inv(lam.sum(1))
+    mean = (cov @ (lam @ mu.unsqueeze(-1)).sum(1)).squeeze(-1)
+    torch.testing.assert_close(post.mean, mean)
+    torch.testing.assert_close(post.scale @ post.scale.mT, cov)
+    torch.testing.assert_close(post.var, torch.diagonal(cov, dim1=-2, dim2=-1))
+    torch.testing.assert_close(post.log_det, torch.logdet(cov))
+    prior = MultivariateNormal(
+        torch.zeros(l, dtype=torch.float64), torch.eye(l, dtype=torch.float64)
+    )
+    torch.testing.assert_close(
+        post.kl_to_standard_normal(), kl_divergence(MultivariateNormal(mean, cov), prior)
+    )
+    # U = 0 is PEARL's diagonal product.
+    diag = product_of_low_rank_gaussians(mu, var, torch.zeros_like(u))
+    ref_mean, ref_var = product_of_gaussians(mu, var)
+    torch.testing.assert_close(diag.mean, ref_mean)
+    torch.testing.assert_close(diag.var, ref_var)
+
+
+def test_low_rank_factors_triangulate_linear_constraints() -> None:
+    # Two transitions that each fix one linear combination of z (z1 = 1, then z1 + z2 = 3):
+    # precise rank-1 precisions along (1, 0) and (1, 1), nearly flat diagonals. The product is
+    # the intersection of the two lines, (1, 2), which no product of diagonal factors can
+    # express from these one-sided constraints.
+    mu = torch.tensor([[[1.0, 0.0], [1.5, 1.5]]], dtype=torch.float64)
+    var = torch.full((1, 2, 2), 1e4, dtype=torch.float64)
+    u = (
+        100.0
+        * torch.tensor([[[[1.0], [0.0]], [[1.0], [1.0]]]], dtype=torch.float64)
+        / torch.tensor([1.0, 2.0**0.5], dtype=torch.float64).view(1, 2, 1, 1)
+    )
+    post = product_of_low_rank_gaussians(mu, var, u)
+    torch.testing.assert_close(
+        post.mean, torch.tensor([[1.0, 2.0]], dtype=torch.float64), atol=1e-3, rtol=0
+    )
+    assert post.var.max() < 1e-3
+
+
+def test_low_rank_encoder_is_order_invariant_and_reparameterized() -> None:
+    torch.manual_seed(0)
+    enc = GaussianContextEncoder(7, 3, (16, 16), precision_rank=2)
+    ctx = torch.randn(2, 12, 7)
+    post = enc(ctx)
+    assert post.scale.shape == (2, 3, 3) and post.log_det.shape == (2,)
+    shuffled = enc(ctx[:, torch.randperm(12)])
+    torch.testing.assert_close(post.mean, shuffled.mean)
+    torch.testing.assert_close(post.scale @ post.scale.mT, shuffled.scale @ shuffled.scale.mT)
+    assert enc.low_rank_factors(ctx).shape == (2, 12, 3, 2)
+    post.rsample(torch.Generator().manual_seed(0)).sum().backward()
+    assert all(p.grad is not None for p in enc.parameters())
+    with pytest.raises(ValueError, match="precision_rank"):
+        GaussianContextEncoder(7, 3, (8,), precision_rank=4)
+    with pytest.raises(ValueError, match="bottleneck"):
+        GaussianContextEncoder(7, 3, (8,), use_information_bottleneck=False, precision_rank=1)
+    with pytest.raises(TypeError, match="precision_rank"):
+        GaussianContextEncoder(7, 3, (8,), precision_rank=1.0)
+    with pytest.raises(ValueError, match="precision_rank=0"):
+        GaussianContextEncoder(7, 3, (8,)).low_rank_factors(ctx)
