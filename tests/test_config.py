@@ -112,11 +112,14 @@ def test_wrong_type_fails_at_compose_time() -> None:
         ("meta_test.split=valid", "meta_test.split"),
         ("train.num_initial_steps=0", "train.num_initial_steps"),
         ("task.name=null", "task.name"),
+        ("encoder.precision_rank=6", "encoder.precision_rank"),
+        ("encoder.precision_rank=-1", "encoder.precision_rank"),
+        ("encoder=deterministic encoder.precision_rank=1", "encoder.precision_rank"),
     ],
 )
 def test_out_of_range_values_name_the_key(override: str, key: str) -> None:
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
-        validate(compose([override]))
+        validate(compose(override.split()))
 
 
 def test_torch_free_name_lists_match_the_rl_core() -> None:
