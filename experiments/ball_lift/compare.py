@@ -169,8 +169,11 @@ def plot_learning(runs: dict[str, dict], path: Path) -> Path:
     return path
 
 
-def plot_adaptation(runs: dict[str, dict], path: Path) -> Path:
-    """Return vs trajectory k per group: mean over seeds, band = min - max over seeds."""
+def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]) -> Path:
+    """Return vs trajectory k per group: mean over seeds, band = min - max over seeds.
+
+    ``randoms``: group -> random-action reference return, drawn as a dotted line.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -193,7 +196,15 @@ def plot_adaptation(runs: dict[str, dict], path: Path) -> Path:
             ax.plot(k, y.mean(0), marker="o", color=COLORS[algo], label=f"{algo} ({len(ys)})")
             if len(ys) > 1:
                 ax.fill_between(k, y.min(0), y.max(0), color=COLORS[algo], alpha=0.15)
+        if group in randoms:
+            ax.axhline(randoms[group], color="grey", ls=":", lw=1.2, label="random (other sims)")
         ax.axvspan(0.5, 1.5, color="grey", alpha=0.12)
+        k_max = max(
+            len(r["groups"][group]["return_by_episode"])
+            for r in runs.values()
+            if group in r["groups"]
+        )
+        ax.set_xticks(range(1, k_max + 1))
         ax.set_title(GROUPS[group][1], fontsize=8)
         ax.set_xlabel("trajectory k on the new task (k = 1: z ~ prior)", fontsize=8)
         ax.grid(alpha=0.3)
@@ -264,7 +275,7 @@ def main() -> None:
     if args.figures is not None:
         args.figures.mkdir(parents=True, exist_ok=True)
         figures["curves"] = str(plot_learning(runs, args.figures / "meta_learning_curves.png"))
-        figures["adapt"] = str(plot_adaptation(runs, args.figures / "meta_adaptation.png"))
+        figures["adapt"] = str(plot_adaptation(runs, args.figures / "meta_adaptation.png", randoms))
         print(f"figures: {figures['curves']}, {figures['adapt']}")
     if args.json is not None:
         payload = {

@@ -5,7 +5,7 @@
 # task seed the training set never used) and RUN_DIR/meta_test_jelly/ (the unseen material:
 # jelly jets, every numeric parameter inside the training ranges). The third group,
 # extrapolation, is the run's own final meta-test (RUN_DIR/meta_test.json). The numbers in
-# docs/results.md used: meta_test.num_tasks=8 meta_test.num_episodes=3 (20 - 90 s per group
+# docs/results.md used: meta_test.num_tasks=8 meta_test.num_episodes=3 (40 - 100 s per group
 # on the 2-core CPU). One thread, one at a
 # time (the 2-core machine is shared); an existing output dir is refused by pearl-fluid-test.
 set -euo pipefail
