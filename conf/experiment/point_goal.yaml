@@ -7,12 +7,14 @@
 # on one thread here; oyster's 300x3 / 200x3 at 16 x 256: about 2), learning rate 1e-3
 # everywhere (oyster: 3e-4), a discount of 0.9 for the 20-step horizon, reward scale 10
 # (oyster: 100, which made the posterior's KL explode at this budget), next observations in the
-# context, 100 initial steps per task, KL weight 0.01 (oyster: 0.1; with 0.1 the posterior of a
-# 64-transition context kept a variance of about 0.4 per latent dimension and encoded the goal
-# less precisely). Kept from oyster: 80 training tasks (at 6,000 updates the held-out return
-# was -15.8 with 20 tasks, -10.4 with 80) and PEARL's Gaussian encoder: its prior samples are
-# the exploration (the deterministic encoder's prior is z = 0 for every task, so nothing
-# explores). The meta-test runs K = 8 trajectories, the first 4 with a fresh z ~ prior each
+# context, 100 initial steps per task, 80 iterations (24,000 updates). Kept from oyster: 80
+# training tasks (at 6,000 updates the held-out return was -15.8 with 20 tasks, -10.4 with 80),
+# the KL weight 0.1, and PEARL's Gaussian encoder: its prior samples are the exploration (the
+# deterministic encoder's prior is z = 0 for every task, so nothing explores). Added: full-rank
+# precisions in the encoder's factors (encoder.precision_rank = latent_dim; PEARL's factors are
+# diagonal and cannot express one transition's linear constraint on the goal; with them the
+# held-out return at 12,000 updates went from -5.96 to -5.25, docs/pearl.md "Encoder
+# precision"). The meta-test runs K = 8 trajectories, the first 4 with a fresh z ~ prior each
 # (num_exp_traj_eval, oyster uses 5 on its sparse point robot): the encoder is trained on
 # prior-z context, and a posterior of 4 exploration trajectories locates the goal far better
 # than one (measured in docs/pearl.md).
@@ -30,16 +32,16 @@ algo:
   qf_lr: 1.0e-3
   vf_lr: 1.0e-3
   context_lr: 1.0e-3
-  kl_lambda: 0.01
 encoder:
   latent_dim: 5
   hidden_sizes: [128, 128]
   use_next_obs_in_context: true
+  precision_rank: 5  # full-rank factor precisions (docs/pearl.md, "Encoder precision")
 logger:
   mode: disabled
   video: false
 train:
-  num_iterations: 40
+  num_iterations: 80
   num_initial_steps: 100
   num_tasks_sample: 5
   num_steps_prior: 100
