@@ -7,8 +7,8 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 for run in "$@"; do
     [[ -f $run/summary.json ]] || { echo "$run: no summary.json (not a finished run)" >&2; exit 2; }
-    name=$("$root/.venv/bin/python" -c 'import json, sys; s = json.load(open(sys.argv[1]));
-print(f"{s[\"algo\"]}_s{s[\"seed\"]}")' "$run/summary.json")
+    name=$("$root/.venv/bin/python" -c 'import json, sys; s = json.load(open(sys.argv[1]))
+print(s["algo"] + "_s" + str(s["seed"]))' "$run/summary.json")
     dest=$root/docs/figures/results/runs/$name
     mkdir -p "$dest"
     for f in config.yaml metrics.csv summary.json meta_test.json meta_test_tasks.csv \
