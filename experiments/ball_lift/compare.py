@@ -141,6 +141,23 @@ def _fmt(x: float | None, spec: str = ".0f") -> str:
     return "n/a" if x is None else format(x, spec)
 
 
+def markdown_stats(stats: list[dict]) -> str:
+    """The per-algorithm, per-group rows as a Markdown table (docs/results.md)."""
+    lines = [
+        "| algorithm | group | seeds | before (k = 1) | after (k = K) | std over seeds | "
+        "min - max | % of max | x random |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in stats:
+        lines.append(
+            f"| {r['algo']} | {r['group']} | {', '.join(map(str, r['seeds']))} | "
+            f"{r['before_mean']:.0f} | **{r['after_mean']:.0f}** | {_fmt(r['after_std'])} | "
+            f"{r['after_min']:.0f} - {r['after_max']:.0f} | {r['share_of_max']:.1%} | "
+            f"{_fmt(r['x_random'], '.2f')} |"
+        )
+    return "\n".join(lines)
+
+
 def plot_learning(runs: dict[str, dict], path: Path) -> Path:
     """Held-out evaluation return after adaptation vs env steps, colour = algorithm."""
     import matplotlib
@@ -266,6 +283,8 @@ def main() -> None:
             f"{r['after_min']:>5.0f}-{r['after_max']:<5.0f} {r['share_of_max']:>8.1%} "
             f"{_fmt(r['x_random'], '.2f'):>8}"
         )
+    print()
+    print(markdown_stats(stats))
     checks = targets(stats, max_return, args.random_inside)
     if checks:
         print("\nissue 7 targets (inside group):")
