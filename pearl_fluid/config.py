@@ -165,6 +165,10 @@ class TrainConfig:
     batch_size: int = 256  # RL transitions per task per gradient step
     embedding_batch_size: int = 64  # context transitions per task per gradient step
     update_post_train: int = 1  # trajectories between posterior updates while collecting
+    # Posterior collections infer z before their first trajectory too. False = oyster: each
+    # collection call starts from the prior and first infers after update_post_train
+    # trajectories, so a posterior phase of ONE trajectory (BallLift) never uses the posterior.
+    posterior_from_start: bool = False
     replay_buffer_size: int = 1_000_000  # transitions kept per task (RL and encoder buffers)
     num_envs: int | None = None  # parallel envs of the batched env (None = num_tasks_sample)
     eval_every: int = 5  # iterations between evaluations (and the final iteration)

@@ -11,7 +11,9 @@ Phases (Rakelly et al. 2019, Algorithm 1; knob names as in oyster, all under ``t
    ``num_steps_posterior`` steps with z ~ q(z | encoder-buffer context) (both buffers);
    ``num_extra_rl_steps_posterior`` posterior steps for the RL buffer only. As in oyster, each
    collection call starts with a prior z and re-infers the posterior after every
-   ``update_post_train`` trajectories; z is resampled every trajectory.
+   ``update_post_train`` trajectories; z is resampled every trajectory. With
+   ``posterior_from_start`` a posterior collection infers z before its first trajectory too
+   (needed when a phase is a single long trajectory, as on BallLift).
 2. *Training*: ``num_train_steps_per_itr`` gradient steps, each on ``meta_batch`` tasks with
    ``batch_size`` RL transitions and ``embedding_batch_size`` context transitions per task.
 3. *Evaluation* every ``eval_every`` iterations with the meta-test protocol (see
@@ -37,7 +39,7 @@ import numpy as np
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from pearl_fluid.config import to_yaml, validate
+from pearl_fluid.config import Config, to_yaml, validate
 from pearl_fluid.train import checkpoint as ckpt_io
 from pearl_fluid.train.factories import init_runtime
 from pearl_fluid.train.logging import RunLogger, write_json
@@ -106,8 +108,14 @@ def check_resume(state: dict[str, Any], cfg: DictConfig) -> None:
     Raises:
         CheckpointError: listing every differing key.
     """
-    saved = yaml.safe_load(state["config"])
-    current = OmegaConf.to_container(cfg, resolve=True)
+    saved = ckpt_io.flatten(yaml.safe_load(state["config"]))
+    current = ckpt_io.flatten(OmegaConf.to_container(cfg, resolve=True))
+    # Settings added to the schema after the run was written resume at their default (the
+    # behaviour the run was trained with).
+    defaults = ckpt_io.flatten(OmegaConf.to_container(OmegaConf.structured(Config)))
+    for key, value in current.items():
+        if key not in saved and key in defaults and value == defaults[key]:
+            saved[key] = value
     diff = ckpt_io.config_differences(saved, current, ignore=RESUME_MUTABLE)
     if diff:
         raise ckpt_io.CheckpointError(

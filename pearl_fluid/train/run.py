@@ -107,7 +107,8 @@ class TrainingRun:
             task_ids: training-task indices.
             num_steps: steps per task (whole trajectories, the last one cut to fit).
             update_posterior: re-infer z from the encoder buffer every ``update_post_train``
-                trajectories (else z ~ prior throughout).
+                trajectories (else z ~ prior throughout); the first trajectories use the prior
+                unless ``train.posterior_from_start``.
             add_to_enc_buffer: also store the data in the encoder buffer.
             logger: progress bar sink.
             random_actions: uniform random actions (auto-encoder warm-up).
@@ -130,7 +131,10 @@ class TrainingRun:
                 self.env.set_task(i, self.train_tasks[t])
             oracle = self.oracle(ids)
             remaining = np.array([num_steps] * m + [0] * (n - m))
-            z = infer_z(self.agent, [None] * n) if self.use_z else None
+            z = None
+            if self.use_z:
+                from_start = update_posterior and self.cfg.train.posterior_from_start
+                z = self.posterior_z(ids, n) if from_start else infer_z(self.agent, [None] * n)
             n_traj = 0
             while remaining.any():
                 if self.use_z and n_traj > 0:

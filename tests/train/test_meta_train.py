@@ -187,3 +187,38 @@ def test_sigkill_mid_iteration_resumes_without_loss_or_duplicates(tmp_path: Path
     assert [int(r["iteration"]) for r in read_metrics(killed / "metrics.csv")] == [0, 1, 2, 3, 4]
     _assert_same_agent(tmp_path / "straight", killed)
     assert _deterministic_rows(tmp_path / "straight") == _deterministic_rows(killed)
+
+
+@pytest.mark.parametrize("from_start", [False, True])
+def test_posterior_collection_of_one_trajectory_uses_the_posterior_only_from_start(
+    tmp_path: Path, from_start: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pearl_fluid.train.run import TrainingRun
+
+    cfg = _cfg(tmp_path, f"train.posterior_from_start={from_start}")
+    run = TrainingRun(cfg)
+    run.initial_collection(None)
+    calls = []
+    real = run.posterior_z
+    monkeypatch.setattr(run, "posterior_z", lambda *a: calls.append(a) or real(*a))
+    run.collect([0], run.horizon, True, False, None)  # one trajectory with "z ~ posterior"
+    # oyster's schedule starts every collection from the prior: a one-trajectory posterior
+    # phase never infers; posterior_from_start infers before the first trajectory.
+    assert len(calls) == int(from_start)
+    run.collect([0], 2 * run.horizon, True, False, None)
+    assert len(calls) == int(from_start) + 1 + int(from_start)
+
+
+def test_resume_accepts_settings_added_after_the_run_at_their_default() -> None:
+    import yaml
+    from omegaconf import OmegaConf
+
+    from pearl_fluid.train.meta_train import check_resume
+
+    cfg = compose(["debug=default"])
+    saved = OmegaConf.to_container(cfg, resolve=True)
+    del saved["train"]["posterior_from_start"], saved["encoder"]["precision_rank"]
+    check_resume({"config": yaml.safe_dump(saved), "path": "old"}, cfg)
+    cfg.encoder.precision_rank = 2
+    with pytest.raises(ck.CheckpointError, match=r"encoder\.precision_rank"):
+        check_resume({"config": yaml.safe_dump(saved), "path": "old"}, cfg)
