@@ -39,6 +39,9 @@ train:
   num_steps_prior: 250
   num_steps_posterior: 0
   num_extra_rl_steps_posterior: 250
+  # One 250-step trajectory per phase: under oyster's schedule the posterior phase would
+  # run on the prior z (PEARL then never acts on an inferred z while training).
+  posterior_from_start: true
   num_train_steps_per_itr: 500
   meta_batch: 8
   batch_size: 128

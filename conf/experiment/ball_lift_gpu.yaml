@@ -40,6 +40,9 @@ train:
   num_steps_prior: 1000
   num_steps_posterior: 0
   num_extra_rl_steps_posterior: 1000
+  # One 1000-step trajectory per phase: under oyster's schedule the posterior phase would
+  # run on the prior z (PEARL then never acts on an inferred z while training).
+  posterior_from_start: true
   num_train_steps_per_itr: 1000
   meta_batch: 16
   batch_size: 256
