@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
@@ -53,8 +54,21 @@ GROUPS = {
     "outside": (None, "held-out split (>= 1 parameter outside the ranges)"),
     "jelly": ("meta_test_jelly", "unseen material (jelly, parameters inside the ranges)"),
 }
-ALGOS = ("pearl", "sac", "sac_oracle")
-COLORS = {"pearl": "tab:blue", "sac": "tab:orange", "sac_oracle": "tab:green"}
+#: Algorithm variants in table order. ``pearl-old`` is PEARL trained before
+#: ``train.posterior_from_start`` existed (or with it false): with the preset's one-trajectory
+#: posterior phase it never collected data with an inferred z.
+ALGOS = ("pearl", "pearl-old", "sac", "sac_oracle")
+COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
+          "sac_oracle": "tab:green"}  # fmt: skip
+
+
+def variant(run_dir: Path, summary: dict[str, Any]) -> str:
+    """The algorithm variant of a run: its ``algo``, ``pearl-old`` for the old schedule."""
+    algo = str(summary["algo"])
+    if algo != "pearl":
+        return algo
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    return "pearl" if cfg.get("train", {}).get("posterior_from_start", False) else "pearl-old"
 
 
 def load_run(run_dir: Path) -> dict[str, Any]:
@@ -71,7 +85,12 @@ def load_run(run_dir: Path) -> dict[str, Any]:
             groups[name] = summary["meta_test"]
         elif (run_dir / sub / "meta_test.json").is_file():
             groups[name] = json.loads((run_dir / sub / "meta_test.json").read_text())
-    return {"summary": summary, "rows": read_metrics(run_dir / "metrics.csv"), "groups": groups}
+    return {
+        "summary": summary,
+        "variant": variant(run_dir, summary),
+        "rows": read_metrics(run_dir / "metrics.csv"),
+        "groups": groups,
+    }
 
 
 def group_stats(runs: dict[str, dict], max_return: float, randoms: dict) -> list[dict]:
@@ -79,7 +98,7 @@ def group_stats(runs: dict[str, dict], max_return: float, randoms: dict) -> list
     out = []
     by_algo: dict[str, list[dict]] = defaultdict(list)
     for run in runs.values():
-        by_algo[run["summary"]["algo"]].append(run)
+        by_algo[run["variant"]].append(run)
     for algo in sorted(by_algo, key=lambda a: ALGOS.index(a) if a in ALGOS else 99):
         for group in GROUPS:
             have = [r for r in by_algo[algo] if group in r["groups"]]
@@ -111,9 +130,16 @@ def group_stats(runs: dict[str, dict], max_return: float, randoms: dict) -> list
 
 
 def targets(stats: list[dict], max_return: float, random_inside: float) -> list[dict]:
-    """Issue 7's learning targets on the inside group (empty where a run is missing)."""
+    """Issue 7's learning targets on the inside group, for each PEARL variant present."""
+    out = []
+    for name in ("pearl", "pearl-old"):
+        out += _targets_of(name, stats, max_return, random_inside)
+    return out
+
+
+def _targets_of(name: str, stats: list[dict], max_return: float, random_inside: float) -> list:
     s = {(r["algo"], r["group"]): r for r in stats}
-    p, b, o = (s.get((a, "inside")) for a in ALGOS)
+    p, b, o = (s.get((a, "inside")) for a in (name, "sac", "sac_oracle"))
     if p is None:
         return []
     rows = [
@@ -134,7 +160,7 @@ def targets(stats: list[dict], max_return: float, random_inside: float) -> list[
             ("PEARL within 10 % of sac_oracle", p["after_mean"] >= 0.9 * o["after_mean"],
              f"{p['after_mean'] / o['after_mean']:.2f} x sac_oracle")
         )  # fmt: skip
-    return [{"target": t, "met": bool(m), "value": v} for t, m, v in rows]
+    return [{"target": t.replace("PEARL", name), "met": bool(m), "value": v} for t, m, v in rows]
 
 
 def _fmt(x: float | None, spec: str = ".0f") -> str:
@@ -173,7 +199,7 @@ def plot_learning(runs: dict[str, dict], path: Path) -> Path:
         pts = [(r["env_steps"], r[key]) for r in run["rows"] if r.get(key) is not None]
         if pts:
             x, y = zip(*pts)
-            ax.plot(x, y, marker="o", markersize=3, label=label, color=COLORS.get(s["algo"]),
+            ax.plot(x, y, marker="o", markersize=3, label=label, color=COLORS.get(run["variant"]),
                     ls=styles[int(s["seed"]) % len(styles)])  # fmt: skip
     ax.set_xlabel("environment steps")
     ax.set_ylabel("held-out return, after adaptation")
@@ -204,7 +230,7 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
             ys = [
                 np.asarray(r["groups"][group]["return_by_episode"], dtype=float)
                 for r in runs.values()
-                if r["summary"]["algo"] == algo and group in r["groups"]
+                if r["variant"] == algo and group in r["groups"]
             ]
             if not ys or len({len(y) for y in ys}) != 1:
                 continue
@@ -252,7 +278,7 @@ def main() -> None:
     for d in args.runs:
         run = load_run(d)
         s = run["summary"]
-        runs[f"{s['algo']} s{s['seed']}"] = run
+        runs[f"{run['variant']} s{s['seed']}"] = run
     max_return = MAX_REWARD_PER_STEP * args.horizon
     header = (
         f"{'run':<16} {'env steps':>9} {'grad steps':>10} {'wall min':>8} "

@@ -6,7 +6,9 @@ default the first held-out task of the runs' final meta-test: split ``test``, th
 from the same reset seed ``--seed``, all in one batched solver:
 
 - ``random`` and ``pd``: the reference controllers of ``experiments/ball_lift/controllers.py``;
-- each trained checkpoint (``RUN`` arguments, their latest agent checkpoint): its mean action
+- each trained checkpoint (``RUN`` arguments, their latest agent checkpoint; labelled
+  ``<algo> s<seed>``, ``pearl-old`` for PEARL trained without ``train.posterior_from_start``,
+  see experiments/ball_lift/compare.py): its mean action
   (as the meta-test, ``meta_test.deterministic=true``). PEARL first collects ``--context``
   trajectories on the task as the meta-test protocol does (the first
   ``train.num_exp_traj_eval`` of them each with a fresh z from the prior, the later ones with
@@ -212,7 +214,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     agents = []
     for (state, run_cfg, _), d in zip(loaded, args.runs):
         agent, adapter = build_agent(state, run_cfg, family, probe)
-        label = f"{run_cfg.algo.name} s{run_cfg.seed}"
+        name = str(run_cfg.algo.name)
+        if name == "pearl" and not run_cfg.train.get("posterior_from_start", False):
+            name = "pearl-old"  # the old schedule: never collected with an inferred z
+        label = f"{name} s{run_cfg.seed}"
         agents.append((label, run_cfg, agent, adapter, d, int(state["state"]["iteration"])))
     probe.close()
     for label, run_cfg, agent, adapter, d, iteration in agents:
