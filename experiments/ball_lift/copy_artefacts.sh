@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Copy the small artefacts of finished BallLift runs into docs/figures/results/runs/<algo>_s<seed>/
+# Copy the small artefacts of finished BallLift runs into docs/figures/results/runs/<variant>_s<seed>/
 # (config, metrics, summary, meta-test JSON and per-task CSV, plots, evaluation MP4, and the
 # meta_test_inside/ and meta_test_jelly/ groups when present; never checkpoints or wandb dirs).
 #   experiments/ball_lift/copy_artefacts.sh RUN_DIR [RUN_DIR ...]
@@ -7,8 +7,15 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 for run in "$@"; do
     [[ -f $run/summary.json ]] || { echo "$run: no summary.json (not a finished run)" >&2; exit 2; }
-    name=$("$root/.venv/bin/python" -c 'import json, sys; s = json.load(open(sys.argv[1]))
-print(s["algo"] + "_s" + str(s["seed"]))' "$run/summary.json")
+    # <variant>_s<seed>, the label of compare.py: pearl-old for PEARL without
+    # train.posterior_from_start (the old collection schedule), else the algorithm.
+    name=$(cd "$root/experiments/ball_lift" && "$root/.venv/bin/python" -c '
+import json, sys
+from pathlib import Path
+from compare import variant
+run = Path(sys.argv[1])
+s = json.loads((run / "summary.json").read_text())
+print(variant(run, s) + "_s" + str(s["seed"]))' "$run")
     dest=$root/docs/figures/results/runs/$name
     mkdir -p "$dest"
     for f in config.yaml metrics.csv summary.json meta_test.json meta_test_tasks.csv \
