@@ -109,7 +109,8 @@ class EncoderConfig:
     use_information_bottleneck: bool = True  # stochastic z with KL to the prior
     use_next_obs_in_context: bool = False  # context transition = (s, a, r[, s'])
     # Rank r of an extra U U^T term in each factor's precision: 0 = PEARL's diagonal factors;
-    # > 0 = full-covariance posterior (not in oyster; docs/pearl.md, "Encoder precision").
+    # > 0 = full-covariance posterior, r >= latent_dim = full rank (not in oyster;
+    # docs/pearl.md, "Encoder precision").
     precision_rank: int = 0
 
 
@@ -397,10 +398,10 @@ def validate(cfg: DictConfig) -> None:
     )
     e = cfg.encoder
     _check(
-        0 <= e.precision_rank <= e.latent_dim,
+        e.precision_rank >= 0,
         "encoder.precision_rank",
         e.precision_rank,
-        f"an integer in [0, encoder.latent_dim = {e.latent_dim}]",
+        "an integer >= 0 (ranks above encoder.latent_dim mean full rank)",
     )
     _check(
         e.precision_rank == 0 or e.use_information_bottleneck,

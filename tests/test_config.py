@@ -112,7 +112,6 @@ def test_wrong_type_fails_at_compose_time() -> None:
         ("meta_test.split=valid", "meta_test.split"),
         ("train.num_initial_steps=0", "train.num_initial_steps"),
         ("task.name=null", "task.name"),
-        ("encoder.precision_rank=6", "encoder.precision_rank"),
         ("encoder.precision_rank=-1", "encoder.precision_rank"),
         ("encoder=deterministic encoder.precision_rank=1", "encoder.precision_rank"),
     ],

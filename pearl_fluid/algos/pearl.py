@@ -72,7 +72,8 @@ class AgentConfig:
         use_next_obs_in_context: context transitions include ``s'`` (False).
         encoder_precision_rank: rank of the extra precision term of each encoder factor
             (0 = PEARL's diagonal factors; > 0 = full-covariance posterior, not in oyster;
-            ``pearl_fluid.nets.encoder``).
+            ``pearl_fluid.nets.encoder``). Ranks above ``latent_dim`` are full rank and use
+            ``latent_dim`` (a larger U adds nothing).
         policy_mean_reg: weight of ``mean(mu^2)`` in the policy loss (1e-3).
         policy_std_reg: weight of ``mean(log sigma^2)`` (1e-3).
         policy_pre_activation_reg: weight of ``mean(sum u^2)`` (0).
@@ -130,11 +131,8 @@ class AgentConfig:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         r = self.encoder_precision_rank
-        if isinstance(r, bool) or not isinstance(r, int) or not 0 <= r <= self.latent_dim:
-            raise ValueError(
-                f"encoder_precision_rank must be an int in [0, latent_dim={self.latent_dim}], "
-                f"got {r!r}"
-            )
+        if isinstance(r, bool) or not isinstance(r, int) or r < 0:
+            raise ValueError(f"encoder_precision_rank must be an int >= 0, got {r!r}")
         if r and not self.use_information_bottleneck:
             raise ValueError("encoder_precision_rank > 0 needs use_information_bottleneck=True")
         if self.sac_variant not in SAC_VARIANTS:
@@ -214,7 +212,7 @@ class PEARLAgent:
                     self.latent_dim,
                     cfg.encoder_hidden_sizes,
                     cfg.use_information_bottleneck,
-                    cfg.encoder_precision_rank,
+                    min(cfg.encoder_precision_rank, self.latent_dim),
                 ).to(self.device)
         # The agent's own sampling generator (policy noise, z samples): saved in checkpoints.
         self.generator = torch.Generator(device=self.device)

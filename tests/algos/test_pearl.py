@@ -255,6 +255,10 @@ def test_checkpoint_without_precision_rank_loads_as_diagonal() -> None:
     _agent(seed=1).load_state_dict(state)
     with pytest.raises(ValueError, match="encoder_precision_rank"):
         _agent(encoder_precision_rank=1).load_state_dict(state)
+    # A rank above latent_dim is full rank.
+    assert _agent(encoder_precision_rank=9).encoder.precision_rank == AgentConfig().latent_dim
+    with pytest.raises(ValueError, match="encoder_precision_rank"):
+        _agent(encoder_precision_rank=-1)
 
 
 def test_low_rank_posterior_samples_follow_its_covariance() -> None:
