@@ -63,12 +63,24 @@ COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
 
 
 def variant(run_dir: Path, summary: dict[str, Any]) -> str:
-    """The algorithm variant of a run: its ``algo``, ``pearl-old`` for the old schedule."""
+    """The algorithm variant of a run: its ``algo``, ``pearl-old`` for the old schedule, and a
+    suffix per ablation of the preset (``-kl<lambda>`` for another KL weight, ``-state`` without
+    the field, ``-pool`` for the pooled raw field)."""
     algo = str(summary["algo"])
-    if algo != "pearl":
-        return algo
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    return "pearl" if cfg.get("train", {}).get("posterior_from_start", False) else "pearl-old"
+    name = algo
+    if algo == "pearl":
+        if not cfg.get("train", {}).get("posterior_from_start", False):
+            name = "pearl-old"
+        kl = float(cfg.get("algo", {}).get("kl_lambda", 0.1))
+        if kl != 0.1:
+            name += f"-kl{kl:g}"
+    ae = cfg.get("ae", {})
+    if not ae.get("enabled", True):
+        name += "-state"
+    elif ae.get("mode", "conv") == "pool":
+        name += "-pool"
+    return name
 
 
 def load_run(run_dir: Path) -> dict[str, Any]:
