@@ -193,8 +193,25 @@ class GaussianContextEncoder(nn.Module):
         heads = 2 + precision_rank if self.use_information_bottleneck else 1
         self.net = MLP(self.context_dim, heads * self.latent_dim, hidden_sizes)
 
+    def _heads(
+        self, context: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """One pass of the per-transition MLP, split into its heads.
+
+        Returns:
+            ``(means, variances, U)``: (T, N, L), (T, N, L) (zero when deterministic) and
+            (T, N, L, r) (``None`` when ``precision_rank`` is 0).
+        """
+        self._check(context)
+        out = self.net(context)
+        if not self.use_information_bottleneck:
+            return out, torch.zeros_like(out), None
+        l, r = self.latent_dim, self.precision_rank
+        mu, pre_var, u = out.split((l, l, l * r), dim=-1)
+        return mu, F.softplus(pre_var), u.unflatten(-1, (l, r)) if r else None
+
     def factors(self, context: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per-transition Gaussian factors.
+        """Per-transition Gaussian factors (their diagonal part when ``precision_rank > 0``).
 
         Args:
             context: shape (T, N, C).
@@ -202,12 +219,8 @@ class GaussianContextEncoder(nn.Module):
         Returns:
             ``(means, variances)``, each (T, N, L) (variances zero when deterministic).
         """
-        self._check(context)
-        out = self.net(context)
-        if not self.use_information_bottleneck:
-            return out, torch.zeros_like(out)
-        mu, pre_var = out[..., : 2 * self.latent_dim].split(self.latent_dim, dim=-1)
-        return mu, F.softplus(pre_var)
+        mu, var, _ = self._heads(context)
+        return mu, var
 
     def low_rank_factors(self, context: torch.Tensor) -> torch.Tensor:
         """The ``U_n`` of each factor's precision (``precision_rank > 0`` only).
@@ -218,11 +231,9 @@ class GaussianContextEncoder(nn.Module):
         Returns:
             Shape (T, N, L, r).
         """
-        self._check(context)
         if not self.precision_rank:
             raise ValueError("low_rank_factors: this encoder has precision_rank=0")
-        u = self.net(context)[..., 2 * self.latent_dim :]
-        return u.unflatten(-1, (self.latent_dim, self.precision_rank))
+        return self._heads(context)[2]
 
     def forward(self, context: torch.Tensor) -> GaussianPosterior:
         """Posterior over z for each task's context.
@@ -231,20 +242,15 @@ class GaussianContextEncoder(nn.Module):
             context: shape (T, N, C), N >= 1.
 
         Returns:
-            :class:`GaussianPosterior` with mean and var of shape (T, L).
+            :class:`GaussianPosterior` with mean and var of shape (T, L) (and ``scale``,
+            ``log_det`` when ``precision_rank > 0``).
         """
-        if self.precision_rank:
-            self._check(context)
-            out = self.net(context)
-            mu, pre_var, u = out.split(
-                (self.latent_dim, self.latent_dim, self.latent_dim * self.precision_rank), dim=-1
-            )
-            u = u.unflatten(-1, (self.latent_dim, self.precision_rank))
-            return product_of_low_rank_gaussians(mu, F.softplus(pre_var), u)
-        mu, var = self.factors(context)
+        mu, var, u = self._heads(context)
         if not self.use_information_bottleneck:
             mean = mu.mean(dim=1)
             return GaussianPosterior(mean, torch.zeros_like(mean))
+        if u is not None:
+            return product_of_low_rank_gaussians(mu, var, u)
         return GaussianPosterior(*product_of_gaussians(mu, var))
 
     def _check(self, context: torch.Tensor) -> None:

@@ -2,9 +2,10 @@
 
 The protocol is the experiment's (K = 8 trajectories, the first 4 with a fresh z ~ prior each,
 then z ~ posterior; full-rank encoder precisions, KL weight 0.1). At this budget (10 training
-goals, 64 x 2 networks, 2,000 gradient steps, about 20 s per run) the oracle (true goal in the
-observation) clearly beats context-free SAC on held-out goals, and PEARL, which must infer the
-goal from its own trajectories, clearly beats SAC too and improves once it infers z. The
+goals, 64 x 2 networks, 2,000 gradient steps, 40 s for the three runs on 2 idle cores) the
+oracle (true goal in the observation) clearly beats context-free SAC on held-out goals, and
+PEARL, which must infer the goal from its own trajectories, clearly beats SAC too and improves
+once it infers z. The
 trainer issue's full target (PEARL >= 90 % of the oracle) needs the experiment's budget
 (80 goals, 24,000 updates, about 7 min per run) and is measured by
 ``experiments/point_goal/run_validation.py`` (docs/pearl.md, "Validation"), not here.
