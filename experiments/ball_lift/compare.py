@@ -57,6 +57,8 @@ GROUPS = {
 #: Algorithm variants in table order. ``pearl-old`` is PEARL trained before
 #: ``train.posterior_from_start`` existed (or with it false): with the preset's one-trajectory
 #: posterior phase it never collected data with an inferred z.
+#: ``train.num_iterations`` of ``experiment=ball_lift_cpu`` (runs with another budget get a suffix).
+PRESET_ITERATIONS = 25
 ALGOS = ("pearl", "pearl-old", "sac", "sac_oracle")
 COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
           "sac_oracle": "tab:green"}  # fmt: skip
@@ -65,7 +67,8 @@ COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
 def variant(run_dir: Path, summary: dict[str, Any]) -> str:
     """The algorithm variant of a run: its ``algo``, ``pearl-old`` for the old schedule, and a
     suffix per ablation of the preset (``-kl<lambda>`` for another KL weight, ``-state`` without
-    the field, ``-pool`` for the pooled raw field)."""
+    the field, ``-pool`` for the pooled raw field, ``-it<N>`` for a budget other than the CPU
+    preset's 25 iterations, e.g. a run extended with ``train.resume``)."""
     algo = str(summary["algo"])
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     name = algo
@@ -80,6 +83,9 @@ def variant(run_dir: Path, summary: dict[str, Any]) -> str:
         name += "-state"
     elif ae.get("mode", "conv") == "pool":
         name += "-pool"
+    iterations = int(cfg.get("train", {}).get("num_iterations", PRESET_ITERATIONS))
+    if iterations != PRESET_ITERATIONS:
+        name += f"-it{iterations}"
     return name
 
 
