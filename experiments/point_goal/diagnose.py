@@ -10,12 +10,16 @@ prints, for k = 1..K trajectories of context:
 - the mean posterior variance and the mean distance between sampled z and the mean;
 - a linear probe goal ~ posterior mean (fitted on the training goals, R^2 on held-out goals),
   and the probe's mean angular error (rad): how much of the goal the posterior encodes;
+- where trajectory K ends against the goal (m), and a nonlinear (MLP) probe of the goal from
+  the posterior mean that picks z for trajectory K: does z hold the goal and the policy miss
+  it, or does z not hold it;
 - the first trajectory's spread: the angle of the prior trajectory's end point over tasks
   (an exploration check: prior samples should send the robot to different parts of the arc).
 
 Usage (2-core CPU; 10-20 s for an 80 + 20 task checkpoint)::
 
-    OMP_NUM_THREADS=1 .venv/bin/python experiments/point_goal/diagnose.py /tmp/pg/pearl
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/point_goal/diagnose.py /tmp/pg/pearl \
+        --oracle /tmp/pg/sac_oracle
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 import torch
 
 from pearl_fluid.config import compose
+from pearl_fluid.train.factories import oracle_matrix
 from pearl_fluid.train.meta_test import build_agent, load_for_eval
 from pearl_fluid.train.rollout import run_episodes
 
@@ -142,6 +147,69 @@ def prior_context_returns(
     return out
 
 
+def oracle_end_points(run_dir: str, seeds: list[int]) -> str:
+    """Return and end-point error (m) of a ``sac_oracle`` checkpoint on its held-out goals."""
+    cfg = compose(["experiment=point_goal", f"checkpoint={run_dir}"])
+    state, run_cfg, family = load_for_eval(cfg, run_dir)
+    test = family.sample(int(run_cfg.task.num_test_tasks), "test", int(run_cfg.task.test_seed))
+    goals = np.array([[t.as_dict()["goal_x"], t.as_dict()["goal_y"]] for t in test])
+    env = family.make_vector_env(test)
+    agent, adapter = build_agent(state, run_cfg, family, env)
+    horizon = int(run_cfg.task.max_episode_steps or family.max_episode_steps)
+    rets, miss = [], []
+    for seed in seeds:
+        rng = np.random.default_rng([seed, 0xE7A1])
+        trajs = run_episodes(
+            env,
+            agent,
+            adapter,
+            None,
+            [horizon] * len(test),
+            rng.integers(0, 2**31 - 1, size=len(test)),
+            oracle=oracle_matrix(family, test),
+            deterministic=True,
+        )
+        rets += [tr.ret for tr in trajs]
+        ends = np.stack([tr.next_obs[-1, :2] for tr in trajs])
+        miss += list(np.linalg.norm(ends - goals, axis=1))
+    env.close()
+    return f"held-out return {np.mean(rets):.2f}, end point to the goal {np.mean(miss):.3f} m"
+
+
+def mlp_probe(
+    train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray
+) -> tuple[float, float]:
+    """A 128 x 2 ReLU MLP probe y ~ f(x) (Adam, 4,000 full-batch steps, seed 0).
+
+    The linear probe understates what a nonlinear policy can read from z; this one bounds it
+    from the other side: on the training goals it is scored in-sample (it may memorise them),
+    so a small training error says z *separates* those goals, while the held-out error says
+    how well z interpolates to the unseen arcs.
+
+    Returns:
+        (mean goal error on the fitting set, mean goal error on the test set), in m.
+    """
+    gen = torch.Generator().manual_seed(0)
+    xs, ys = torch.tensor(train_x, dtype=torch.float32), torch.tensor(train_y, dtype=torch.float32)
+    net = torch.nn.Sequential(
+        torch.nn.Linear(xs.shape[1], 128), torch.nn.ReLU(),
+        torch.nn.Linear(128, 128), torch.nn.ReLU(), torch.nn.Linear(128, 2),
+    )  # fmt: skip
+    with torch.no_grad():
+        for param in net.parameters():
+            param.uniform_(-1.0, 1.0, generator=gen).mul_(param.shape[-1] ** -0.5)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    for _ in range(4000):
+        loss = (net(xs) - ys).pow(2).sum(1).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        fit = (net(xs) - ys).norm(dim=1).mean()
+        test = (net(torch.tensor(test_x, dtype=torch.float32)) - torch.tensor(test_y)).norm(dim=1)
+    return float(fit), float(test.float().mean())
+
+
 def probe(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray):
     """Least-squares linear probe y ~ [x, 1] fitted on train, scored on test.
 
@@ -166,6 +234,7 @@ def main() -> None:
     p.add_argument("checkpoint", help="run directory of a point_goal PEARL run")
     p.add_argument("--k", type=int, default=8, help="trajectories per task")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds")
+    p.add_argument("--oracle", default=None, help="a sac_oracle run: also print its end points")
     args = p.parse_args()
     torch.set_num_threads(1)
     cfg = compose(["experiment=point_goal", f"checkpoint={args.checkpoint}"])
@@ -201,6 +270,18 @@ def main() -> None:
             f" | {s['returns'][~is_test, k].mean():8.2f} | {s['vars'][:, k].mean():.4f} | "
             f"{s['z_dev'][:, k].mean():.3f} | {r2:6.3f} | {ang:.3f}"
         )
+    # Where trajectory K ends against where the goal is: the policy's precision, which the
+    # oracle's (a few mm) bounds from below; next to it what a nonlinear probe reads from z.
+    miss = np.linalg.norm(s["end"][:, -1] - g, axis=1)
+    fit_err, test_err = mlp_probe(s["means"][~is_test, -2], g[~is_test],
+                                  s["means"][is_test, -2], g[is_test])  # fmt: skip
+    print(
+        f"end point of trajectory {args.k} to the goal (m): train {miss[~is_test].mean():.3f}, "
+        f"held-out {miss[is_test].mean():.3f}; MLP probe goal ~ posterior mean after "
+        f"{args.k - 1} trajectories (m): train (in-sample) {fit_err:.3f}, held-out {test_err:.3f}"
+    )
+    if args.oracle:
+        print(f"sac_oracle {args.oracle}: " + oracle_end_points(args.oracle, args.seeds))
     pc = np.concatenate(
         [
             prior_context_returns(run_cfg, family, state, train + test, args.k, sd)
