@@ -6,7 +6,9 @@
 # docs/pearl.md): 128x2 networks and a 128x2 encoder with meta-batch 8 x 128 (about 60 updates/s
 # on one thread here; oyster's 300x3 / 200x3 at 16 x 256: about 2), learning rate 1e-3
 # everywhere (oyster: 3e-4), a discount of 0.9 for the 20-step horizon, reward scale 10
-# (oyster: 100, which made the posterior's KL explode at this budget), next observations in the
+# (oyster: 100, which made the diagonal posterior's KL explode at this budget; with full-rank
+# factors 30 makes every algorithm faster and leaves the normalised score at 0.956, docs/pearl.md
+# "The remaining gap"), next observations in the
 # context, 100 initial steps per task, 80 iterations (24,000 updates). Kept from oyster: 80
 # training tasks (at 6,000 updates the held-out return was -15.8 with 20 tasks, -10.4 with 80),
 # the KL weight 0.1, and PEARL's Gaussian encoder: its prior samples are the exploration (the

@@ -8,9 +8,11 @@ evaluation seeds; and prints the table of docs/pearl.md ("Validation"):
 
 - return of trajectory k = 1, 2, 3, K per algorithm (mean over training seeds, evaluation seeds
   and the held-out goals), the k = K mean of every training seed, and its spread;
-- the issue's target in its primary reading for negative returns (PEARL >= oracle / 0.9, at most
-  1/0.9 of the oracle's cost) and the normalised score (R - R_origin) / (R_oracle - R_origin),
-  R_origin = -20 (staying at the origin for 20 steps at 1 m from the goal).
+- the issue's target ("at least 90 % of the oracle") for negative returns in both readings: the
+  normalised score (R - R_origin) / (R_oracle - R_origin) >= 0.9, R_origin = -20 (staying at
+  the origin for 20 steps at 1 m from the goal), the primary one since session 4 (it does not
+  move with the SAC temperature, docs/pearl.md), and the cost ratio (PEARL >= oracle / 0.9, at
+  most 1/0.9 of the oracle's cost), reported next to it.
 
 Existing run directories (with ``summary.json``) are reused, so a second call only re-tests;
 ``--figures DIR`` also draws the adaptation plot (return vs k) and the learning curves.
@@ -178,10 +180,10 @@ def main() -> None:
         pearl, oracle = table["pearl"]["by_k"][-1], table["sac_oracle"]["by_k"][-1]
         norm = (pearl - R_ORIGIN) / (oracle - R_ORIGIN)
         print(
-            f"\nPEARL k=K {pearl:.2f}; oracle {oracle:.2f}; threshold oracle/0.9 = "
-            f"{oracle / 0.9:.2f} -> target (ratio reading) "
-            f"{'MET' if pearl >= oracle / 0.9 else 'NOT met'}; ratio oracle/pearl "
-            f"{oracle / pearl:.3f}; normalised score {norm:.3f}"
+            f"\nPEARL k=K {pearl:.2f}; oracle {oracle:.2f}; normalised score {norm:.3f} -> "
+            f"target (normalised score >= 0.9) {'MET' if norm >= 0.9 else 'NOT met'}; cost "
+            f"ratio reading: threshold oracle/0.9 = {oracle / 0.9:.2f} -> "
+            f"{'met' if pearl >= oracle / 0.9 else 'not met'} (oracle/pearl {oracle / pearl:.3f})"
         )
         per_seed = (table["pearl"]["final_by_seed"] - R_ORIGIN) / (oracle - R_ORIGIN)
         print("normalised score by PEARL training seed: " + ", ".join(f"{v:.3f}" for v in per_seed))
