@@ -243,8 +243,11 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
     groups = [g for g in GROUPS if any(g in r["groups"] for r in runs.values())]
     fig, axes = plt.subplots(1, len(groups), figsize=(3.6 * len(groups), 3.4), dpi=110,
                              sharey=True, squeeze=False)  # fmt: skip
+    # Every variant present (the preset's algorithms first); ablations get the default colours.
+    variants = sorted({r["variant"] for r in runs.values()},
+                      key=lambda v: (ALGOS.index(v) if v in ALGOS else len(ALGOS), v))  # fmt: skip
     for ax, group in zip(axes[0], groups):
-        for algo in ALGOS:
+        for i, algo in enumerate(variants):
             ys = [
                 np.asarray(r["groups"][group]["return_by_episode"], dtype=float)
                 for r in runs.values()
@@ -254,9 +257,10 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
                 continue
             y = np.stack(ys)
             k = np.arange(1, y.shape[1] + 1)
-            ax.plot(k, y.mean(0), marker="o", color=COLORS[algo], label=f"{algo} ({len(ys)})")
+            color = COLORS.get(algo, f"C{4 + i}")  # C0-C3: close to the preset's colours
+            ax.plot(k, y.mean(0), marker="o", color=color, label=f"{algo} ({len(ys)})")
             if len(ys) > 1:
-                ax.fill_between(k, y.min(0), y.max(0), color=COLORS[algo], alpha=0.15)
+                ax.fill_between(k, y.min(0), y.max(0), color=color, alpha=0.15)
         if group in randoms:
             ax.axhline(randoms[group], color="grey", ls=":", lw=1.2, label="random (other sims)")
         ax.axvspan(0.5, 1.5, color="grey", alpha=0.12)
