@@ -62,6 +62,8 @@ PRESET_ITERATIONS = 25
 ALGOS = ("pearl", "pearl-old", "sac", "sac_oracle")
 COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
           "sac_oracle": "tab:green"}  # fmt: skip
+#: Colours of the ablation variants (dashed), none of them one of ``COLORS``.
+EXTRA_COLORS = ("tab:red", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:gray")
 
 
 def variant(run_dir: Path, summary: dict[str, Any]) -> str:
@@ -248,6 +250,7 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
                       key=lambda v: (ALGOS.index(v) if v in ALGOS else len(ALGOS), v))  # fmt: skip
     for ax, group in zip(axes[0], groups):
         for i, algo in enumerate(variants):
+            i -= sum(v in COLORS for v in variants[:i])  # index among the ablation variants
             ys = [
                 np.asarray(r["groups"][group]["return_by_episode"], dtype=float)
                 for r in runs.values()
@@ -257,8 +260,9 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
                 continue
             y = np.stack(ys)
             k = np.arange(1, y.shape[1] + 1)
-            color = COLORS.get(algo, f"C{4 + i}")  # C0-C3: close to the preset's colours
-            ax.plot(k, y.mean(0), marker="o", color=color, label=f"{algo} ({len(ys)})")
+            color = COLORS.get(algo) or EXTRA_COLORS[i % len(EXTRA_COLORS)]
+            ax.plot(k, y.mean(0), marker="o", color=color, label=f"{algo} ({len(ys)})",
+                    ls="-" if algo in COLORS else "--")  # fmt: skip
             if len(ys) > 1:
                 ax.fill_between(k, y.min(0), y.max(0), color=color, alpha=0.15)
         if group in randoms:
