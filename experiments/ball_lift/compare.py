@@ -43,6 +43,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from pearl_fluid.config import compose
 from pearl_fluid.train.logging import read_metrics
 
 #: The reward's bound per step: w_c + w_v = 10 + 1 (BallLiftConfig defaults).
@@ -57,13 +58,13 @@ GROUPS = {
 #: Algorithm variants in table order. ``pearl-old`` is PEARL trained before
 #: ``train.posterior_from_start`` existed (or with it false): with the preset's one-trajectory
 #: posterior phase it never collected data with an inferred z.
-#: ``train.num_iterations`` of ``experiment=ball_lift_cpu`` (runs with another budget get a suffix).
-PRESET_ITERATIONS = 25
 ALGOS = ("pearl", "pearl-old", "sac", "sac_oracle")
 COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
           "sac_oracle": "tab:green"}  # fmt: skip
 #: Colours of the ablation variants (dashed), none of them one of ``COLORS``.
 EXTRA_COLORS = ("tab:red", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:gray")
+#: The CPU preset the variants are named against (its KL weight and budget).
+PRESET = compose(["experiment=ball_lift_cpu"])
 
 
 def variant(run_dir: Path, summary: dict[str, Any]) -> str:
@@ -77,16 +78,16 @@ def variant(run_dir: Path, summary: dict[str, Any]) -> str:
     if algo == "pearl":
         if not cfg.get("train", {}).get("posterior_from_start", False):
             name = "pearl-old"
-        kl = float(cfg.get("algo", {}).get("kl_lambda", 0.1))
-        if kl != 0.1:
+        kl = float(cfg.get("algo", {}).get("kl_lambda", PRESET.algo.kl_lambda))
+        if kl != PRESET.algo.kl_lambda:
             name += f"-kl{kl:g}"
     ae = cfg.get("ae", {})
     if not ae.get("enabled", True):
         name += "-state"
     elif ae.get("mode", "conv") == "pool":
         name += "-pool"
-    iterations = int(cfg.get("train", {}).get("num_iterations", PRESET_ITERATIONS))
-    if iterations != PRESET_ITERATIONS:
+    iterations = int(cfg.get("train", {}).get("num_iterations", PRESET.train.num_iterations))
+    if iterations != PRESET.train.num_iterations:
         name += f"-it{iterations}"
     return name
 
@@ -204,6 +205,13 @@ def markdown_stats(stats: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def variant_colors(variants: set[str]) -> dict[str, str]:
+    """Colour per variant: ``COLORS`` for the preset's algorithms, ``EXTRA_COLORS`` in name order
+    for the ablation variants (drawn dashed), so both figures colour a variant alike."""
+    extra = sorted(v for v in variants if v not in COLORS)
+    return {**COLORS, **{v: EXTRA_COLORS[i % len(EXTRA_COLORS)] for i, v in enumerate(extra)}}
+
+
 def plot_learning(runs: dict[str, dict], path: Path) -> Path:
     """Held-out evaluation return after adaptation vs env steps, colour = algorithm."""
     import matplotlib
@@ -213,13 +221,14 @@ def plot_learning(runs: dict[str, dict], path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
     styles = ("-", "--", ":", "-.")
+    colors = variant_colors({r["variant"] for r in runs.values()})
     for label, run in runs.items():
         s = run["summary"]
         key = "eval/test_return_posterior"
         pts = [(r["env_steps"], r[key]) for r in run["rows"] if r.get(key) is not None]
         if pts:
             x, y = zip(*pts)
-            ax.plot(x, y, marker="o", markersize=3, label=label, color=COLORS.get(run["variant"]),
+            ax.plot(x, y, marker="o", markersize=3, label=label, color=colors[run["variant"]],
                     ls=styles[int(s["seed"]) % len(styles)])  # fmt: skip
     ax.set_xlabel("environment steps")
     ax.set_ylabel("held-out return, after adaptation")
@@ -245,12 +254,12 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
     groups = [g for g in GROUPS if any(g in r["groups"] for r in runs.values())]
     fig, axes = plt.subplots(1, len(groups), figsize=(3.6 * len(groups), 3.4), dpi=110,
                              sharey=True, squeeze=False)  # fmt: skip
-    # Every variant present (the preset's algorithms first); ablations get the default colours.
-    variants = sorted({r["variant"] for r in runs.values()},
-                      key=lambda v: (ALGOS.index(v) if v in ALGOS else len(ALGOS), v))  # fmt: skip
+    # Every variant present, the preset's algorithms first.
+    present = {r["variant"] for r in runs.values()}
+    colors = variant_colors(present)
+    variants = sorted(present, key=lambda v: (ALGOS.index(v) if v in ALGOS else len(ALGOS), v))
     for ax, group in zip(axes[0], groups):
-        for i, algo in enumerate(variants):
-            i -= sum(v in COLORS for v in variants[:i])  # index among the ablation variants
+        for algo in variants:
             ys = [
                 np.asarray(r["groups"][group]["return_by_episode"], dtype=float)
                 for r in runs.values()
@@ -260,7 +269,7 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
                 continue
             y = np.stack(ys)
             k = np.arange(1, y.shape[1] + 1)
-            color = COLORS.get(algo) or EXTRA_COLORS[i % len(EXTRA_COLORS)]
+            color = colors[algo]
             ax.plot(k, y.mean(0), marker="o", color=color, label=f"{algo} ({len(ys)})",
                     ls="-" if algo in COLORS else "--")  # fmt: skip
             if len(ys) > 1:

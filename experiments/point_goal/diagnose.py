@@ -189,15 +189,14 @@ def mlp_probe(
     Returns:
         (mean goal error on the fitting set, mean goal error on the test set), in m.
     """
-    gen = torch.Generator().manual_seed(0)
-    xs, ys = torch.tensor(train_x, dtype=torch.float32), torch.tensor(train_y, dtype=torch.float32)
-    net = torch.nn.Sequential(
-        torch.nn.Linear(xs.shape[1], 128), torch.nn.ReLU(),
-        torch.nn.Linear(128, 128), torch.nn.ReLU(), torch.nn.Linear(128, 2),
-    )  # fmt: skip
-    with torch.no_grad():
-        for param in net.parameters():
-            param.uniform_(-1.0, 1.0, generator=gen).mul_(param.shape[-1] ** -0.5)
+    xs, ys = (torch.as_tensor(a, dtype=torch.float32) for a in (train_x, train_y))
+    xt, yt = (torch.as_tensor(a, dtype=torch.float32) for a in (test_x, test_y))
+    with torch.random.fork_rng(devices=[]):  # seeded init, the caller's RNG untouched
+        torch.manual_seed(0)
+        net = torch.nn.Sequential(
+            torch.nn.Linear(xs.shape[1], 128), torch.nn.ReLU(),
+            torch.nn.Linear(128, 128), torch.nn.ReLU(), torch.nn.Linear(128, 2),
+        )  # fmt: skip
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     for _ in range(4000):
         loss = (net(xs) - ys).pow(2).sum(1).mean()
@@ -205,9 +204,8 @@ def mlp_probe(
         loss.backward()
         opt.step()
     with torch.no_grad():
-        fit = (net(xs) - ys).norm(dim=1).mean()
-        test = (net(torch.tensor(test_x, dtype=torch.float32)) - torch.tensor(test_y)).norm(dim=1)
-    return float(fit), float(test.float().mean())
+        fit, test = ((net(x) - y).norm(dim=1).mean() for x, y in ((xs, ys), (xt, yt)))
+    return float(fit), float(test)
 
 
 def probe(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray):
