@@ -70,8 +70,9 @@ PRESET = compose(["experiment=ball_lift_cpu"])
 def variant(run_dir: Path, summary: dict[str, Any]) -> str:
     """The algorithm variant of a run: its ``algo``, ``pearl-old`` for the old schedule, and a
     suffix per ablation of the preset (``-kl<lambda>`` for another KL weight, ``-state`` without
-    the field, ``-pool`` for the pooled raw field, ``-it<N>`` for a budget other than the CPU
-    preset's 25 iterations, e.g. a run extended with ``train.resume``)."""
+    the field, ``-pool`` for the pooled raw field, ``-upd<N>`` for another number of gradient
+    steps per iteration, ``-it<N>`` for a budget other than the CPU preset's 25 iterations, e.g.
+    a run extended with ``train.resume``)."""
     algo = str(summary["algo"])
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     name = algo
@@ -86,6 +87,10 @@ def variant(run_dir: Path, summary: dict[str, Any]) -> str:
         name += "-state"
     elif ae.get("mode", "conv") == "pool":
         name += "-pool"
+    updates = int(cfg.get("train", {}).get("num_train_steps_per_itr",
+                                           PRESET.train.num_train_steps_per_itr))  # fmt: skip
+    if updates != PRESET.train.num_train_steps_per_itr:
+        name += f"-upd{updates}"
     iterations = int(cfg.get("train", {}).get("num_iterations", PRESET.train.num_iterations))
     if iterations != PRESET.train.num_iterations:
         name += f"-it{iterations}"

@@ -7,8 +7,8 @@ from the same reset seed ``--seed``, all in one batched solver:
 
 - ``random`` and ``pd``: the reference controllers of ``experiments/ball_lift/controllers.py``;
 - each trained checkpoint (``RUN`` arguments, their latest agent checkpoint; labelled
-  ``<algo> s<seed>``, ``pearl-old`` for PEARL trained without ``train.posterior_from_start``,
-  see experiments/ball_lift/compare.py): its mean action
+  ``<variant> s<seed>`` with the variant names of experiments/ball_lift/compare.py, e.g.
+  ``pearl-old`` for PEARL trained without ``train.posterior_from_start``): its mean action
   (as the meta-test, ``meta_test.deterministic=true``). PEARL first collects ``--context``
   trajectories on the task as the meta-test protocol does (the first
   ``train.num_exp_traj_eval`` of them each with a fresh z from the prior, the later ones with
@@ -54,6 +54,7 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 from common import BAND, band_fraction, machine, write_json  # noqa: E402
+from compare import variant  # noqa: E402
 
 
 class PolicyController:
@@ -214,10 +215,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     agents = []
     for (state, run_cfg, _), d in zip(loaded, args.runs):
         agent, adapter = build_agent(state, run_cfg, family, probe)
-        name = str(run_cfg.algo.name)
-        if name == "pearl" and not run_cfg.train.get("posterior_from_start", False):
-            name = "pearl-old"  # the old schedule: never collected with an inferred z
-        label = f"{name} s{run_cfg.seed}"
+        # compare.py's variant names (pearl-old, -kl<lambda>, -it<N>, ...), so a controller
+        # carries the same label in the tables and the traces
+        label = f"{variant(Path(d), {'algo': run_cfg.algo.name})} s{run_cfg.seed}"
         agents.append((label, run_cfg, agent, adapter, d, int(state["state"]["iteration"])))
     probe.close()
     for label, run_cfg, agent, adapter, d, iteration in agents:
