@@ -3,12 +3,16 @@
 # PEARL, `sac` or `sac_oracle` within 90 minutes on the project's 2-core CPU machine.
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=pearl seed=0,1,2
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=sac,sac_oracle seed=0,1
-# Budget (estimated from a timed 2-iteration run of this preset, docs/results.md "Budget"):
-# 16 training simulators, 250-step episodes (10 s simulated, the horizon of the
+# Budget: 16 training simulators, 250-step episodes (10 s simulated, the horizon of the
 # reference-controller table in docs/results.md), 4 tasks refreshed per iteration with 250
-# prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 500 gradient steps per
-# iteration, 25 iterations: 54k training env steps and 12.5k updates. Collection dominates
-# (about 17 env steps/s on one thread here, against 37 updates/s).
+# prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
+# per iteration (one per env step), 25 iterations: 54k training env steps and 50k updates,
+# 33 min for PEARL on the 2-core machine (docs/results.md "Budget").
+# Session 5 moved two values, each on the study's evidence (docs/results.md, "The preset"):
+# KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of 2 seeds,
+# 1.0 learned in 3 of 3) and 2000 instead of 500 gradient steps per iteration (PEARL seed 0:
+# KL 1.0, 1166 inside the ranges against 550). Runs made before carry `algo.kl_lambda=0.1` or
+# `train.num_train_steps_per_itr=500` in their config.yaml; compare.py names them by it.
 defaults:
   - override /task: ball_lift
   - override /algo: pearl
@@ -21,6 +25,9 @@ task:
   max_episode_steps: 250  # 10 s simulated at 0.04 s per control step
 algo:
   hidden_sizes: [128, 128]
+  # Rewards of up to 11 per step give a critic loss of ~200: against it oyster's 0.1 hardly
+  # weighs (docs/results.md, "Why PEARL did not learn").
+  kl_lambda: 1.0
 encoder:
   latent_dim: 5
   hidden_sizes: [128, 128]
@@ -42,7 +49,7 @@ train:
   # One 250-step trajectory per phase: under oyster's schedule the posterior phase would
   # run on the prior z (PEARL then never acts on an inferred z while training).
   posterior_from_start: true
-  num_train_steps_per_itr: 500
+  num_train_steps_per_itr: 2000  # one update per collected env step (SAC's usual ratio)
   meta_batch: 8
   batch_size: 128
   embedding_batch_size: 64

@@ -21,6 +21,7 @@ task:
   max_episode_steps: 1000  # 40 s simulated, as in the seed
 algo:
   hidden_sizes: [300, 300, 300]
+  kl_lambda: 1.0  # as the CPU preset (session 5: 3 of 3 seeds learned there, 0 of 2 at 0.1)
 encoder:
   latent_dim: 5
   hidden_sizes: [200, 200, 200]
@@ -43,7 +44,9 @@ train:
   # One 1000-step trajectory per phase: under oyster's schedule the posterior phase would
   # run on the prior z (PEARL then never acts on an inferred z while training).
   posterior_from_start: true
-  num_train_steps_per_itr: 1000
+  # Half an update per collected env step (8 tasks x 2000 steps per iteration). On the CPU
+  # preset one update per step reached in 25 iterations what one per four reached in 60.
+  num_train_steps_per_itr: 8000
   meta_batch: 16
   batch_size: 256
   embedding_batch_size: 100

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -43,7 +44,6 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from pearl_fluid.config import compose
 from pearl_fluid.train.logging import read_metrics
 
 #: The reward's bound per step: w_c + w_v = 10 + 1 (BallLiftConfig defaults).
@@ -63,13 +63,17 @@ COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
           "sac_oracle": "tab:green"}  # fmt: skip
 #: Colours of the ablation variants (dashed), none of them one of ``COLORS``.
 EXTRA_COLORS = ("tab:red", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:gray")
-#: The CPU preset the variants are named against (its KL weight and budget).
-PRESET = compose(["experiment=ball_lift_cpu"])
+#: What the variant names are relative to: the CPU preset as the study first ran it
+#: (sessions 2-4). Fixed on purpose, so that a run keeps its name in docs/results.md when the
+#: preset moves on (session 5 raised its KL weight to 1.0: its PEARL runs are ``pearl-kl1``).
+REFERENCE = {"kl_lambda": 0.1, "num_train_steps_per_itr": 500, "num_iterations": 25}
+#: The budget part of a variant name; a PEARL variant is held against the baselines with it.
+BUDGET_SUFFIX = re.compile(r"(-upd\d+)?(-it\d+)?$")
 
 
 def variant(run_dir: Path, summary: dict[str, Any]) -> str:
     """The algorithm variant of a run: its ``algo``, ``pearl-old`` for the old schedule, and a
-    suffix per ablation of the preset (``-kl<lambda>`` for another KL weight, ``-state`` without
+    suffix per change from ``REFERENCE`` (``-kl<lambda>`` for another KL weight, ``-state`` without
     the field, ``-pool`` for the pooled raw field, ``-upd<N>`` for another number of gradient
     steps per iteration, ``-it<N>`` for a budget other than the CPU preset's 25 iterations, e.g.
     a run extended with ``train.resume``)."""
@@ -79,20 +83,19 @@ def variant(run_dir: Path, summary: dict[str, Any]) -> str:
     if algo == "pearl":
         if not cfg.get("train", {}).get("posterior_from_start", False):
             name = "pearl-old"
-        kl = float(cfg.get("algo", {}).get("kl_lambda", PRESET.algo.kl_lambda))
-        if kl != PRESET.algo.kl_lambda:
+        kl = float(cfg["algo"]["kl_lambda"])
+        if kl != REFERENCE["kl_lambda"]:
             name += f"-kl{kl:g}"
     ae = cfg.get("ae", {})
     if not ae.get("enabled", True):
         name += "-state"
     elif ae.get("mode", "conv") == "pool":
         name += "-pool"
-    updates = int(cfg.get("train", {}).get("num_train_steps_per_itr",
-                                           PRESET.train.num_train_steps_per_itr))  # fmt: skip
-    if updates != PRESET.train.num_train_steps_per_itr:
+    updates = int(cfg["train"]["num_train_steps_per_itr"])
+    if updates != REFERENCE["num_train_steps_per_itr"]:
         name += f"-upd{updates}"
-    iterations = int(cfg.get("train", {}).get("num_iterations", PRESET.train.num_iterations))
-    if iterations != PRESET.train.num_iterations:
+    iterations = int(cfg["train"]["num_iterations"])
+    if iterations != REFERENCE["num_iterations"]:
         name += f"-it{iterations}"
     return name
 
@@ -156,16 +159,20 @@ def group_stats(runs: dict[str, dict], max_return: float, randoms: dict) -> list
 
 
 def targets(stats: list[dict], max_return: float, random_inside: float) -> list[dict]:
-    """Issue 7's learning targets on the inside group, for each PEARL variant present."""
+    """Issue 7's learning targets on the inside group, for each PEARL variant present, against
+    the baselines of the same budget (``pearl-kl1-it60`` against ``sac-it60``)."""
+    names = sorted({r["algo"] for r in stats if r["algo"].startswith("pearl")})
     out = []
-    for name in ("pearl", "pearl-old"):
+    for name in names:
         out += _targets_of(name, stats, max_return, random_inside)
     return out
 
 
 def _targets_of(name: str, stats: list[dict], max_return: float, random_inside: float) -> list:
     s = {(r["algo"], r["group"]): r for r in stats}
-    p, b, o = (s.get((a, "inside")) for a in (name, "sac", "sac_oracle"))
+    budget = BUDGET_SUFFIX.search(name).group(0)
+    sac, oracle = "sac" + budget, "sac_oracle" + budget
+    p, b, o = (s.get((a, "inside")) for a in (name, sac, oracle))
     if p is None:
         return []
     rows = [
@@ -177,14 +184,14 @@ def _targets_of(name: str, stats: list[dict], max_return: float, random_inside: 
     if b is not None:
         spread = max(x["after_std"] or 0.0 for x in (p, b))
         rows.append(
-            ("PEARL above sac by more than the seed spread",
+            (f"PEARL above {sac} by more than the seed spread",
              p["after_mean"] - b["after_mean"] > spread,
              f"{p['after_mean'] - b['after_mean']:+.0f} vs spread {spread:.0f}")
         )  # fmt: skip
     if o is not None:
         rows.append(
-            ("PEARL within 10 % of sac_oracle", p["after_mean"] >= 0.9 * o["after_mean"],
-             f"{p['after_mean'] / o['after_mean']:.2f} x sac_oracle")
+            (f"PEARL within 10 % of {oracle}", p["after_mean"] >= 0.9 * o["after_mean"],
+             f"{p['after_mean'] / o['after_mean']:.2f} x {oracle}")
         )  # fmt: skip
     return [{"target": t.replace("PEARL", name), "met": bool(m), "value": v} for t, m, v in rows]
 
