@@ -328,7 +328,7 @@ def main() -> None:
         runs[f"{run['variant']} s{s['seed']}"] = run
     max_return = MAX_REWARD_PER_STEP * args.horizon
     header = (
-        f"{'run':<16} {'env steps':>9} {'grad steps':>10} {'wall min':>8} "
+        f"{'run':<22} {'env steps':>9} {'grad steps':>10} {'wall min':>8} "
         f"{'meta-test by k (held-out)':>28} {'% of max':>8} {'x random':>8} {'groups':>20}"
     )
     print(header)
@@ -338,7 +338,7 @@ def main() -> None:
         by_k = " / ".join(f"{r:.0f}" for r in mt["return_by_episode"])
         after = mt["return_posterior"]
         print(
-            f"{label:<16} {s['env_steps']:>9} {s['grad_steps']:>10} "
+            f"{label:<22} {s['env_steps']:>9} {s['grad_steps']:>10} "
             f"{s['wall_time_s'] / 60:>8.1f} {by_k:>28} {after / max_return:>8.1%} "
             f"{after / args.random:>8.2f} {','.join(run['groups']):>20}"
         )
@@ -346,12 +346,12 @@ def main() -> None:
     stats = group_stats(runs, max_return, randoms)
     print()
     print(
-        f"{'algo':<11} {'group':<8} {'seeds':<8} {'before k=1':>10} {'after k=K':>10} "
+        f"{'algo':<18} {'group':<8} {'seeds':<8} {'before k=1':>10} {'after k=K':>10} "
         f"{'std seeds':>9} {'min - max':>11} {'% of max':>8} {'x random':>8}"
     )
     for r in stats:
         print(
-            f"{r['algo']:<11} {r['group']:<8} {','.join(map(str, r['seeds'])):<8} "
+            f"{r['algo']:<18} {r['group']:<8} {','.join(map(str, r['seeds'])):<8} "
             f"{r['before_mean']:>10.0f} {r['after_mean']:>10.0f} {_fmt(r['after_std']):>9} "
             f"{r['after_min']:>5.0f}-{r['after_max']:<5.0f} {r['share_of_max']:>8.1%} "
             f"{_fmt(r['x_random'], '.2f'):>8}"
