@@ -1,0 +1,96 @@
+"""experiments/ball_lift/compare.py: the variant names of docs/results.md and the targets check.
+
+The names are what docs/results.md, the artefact directories and the traces are keyed by, and
+the targets check decides which baselines a PEARL variant is held against, so both are pinned
+here on small synthetic run directories (no training).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "ball_lift" / "compare.py"
+
+
+@pytest.fixture(scope="module")
+def compare():
+    spec = importlib.util.spec_from_file_location("ball_lift_compare", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run_dir(tmp_path: Path, name: str, algo: str, **changes) -> Path:
+    """A run directory holding only the config.yaml keys ``variant`` reads."""
+    ref = {"kl_lambda": 0.1, "num_train_steps_per_itr": 500, "num_iterations": 25}
+    cfg = {
+        "algo": {"name": algo, "kl_lambda": changes.get("kl_lambda", ref["kl_lambda"])},
+        "train": {
+            "posterior_from_start": changes.get("posterior_from_start", True),
+            "num_train_steps_per_itr": changes.get("updates", ref["num_train_steps_per_itr"]),
+            "num_iterations": changes.get("iterations", ref["num_iterations"]),
+        },
+        "ae": changes.get("ae", {"enabled": True, "mode": "conv"}),
+    }
+    d = tmp_path / name
+    d.mkdir()
+    (d / "config.yaml").write_text(yaml.safe_dump(cfg))
+    return d
+
+
+@pytest.mark.parametrize(
+    ("algo", "changes", "expected"),
+    [
+        ("pearl", {}, "pearl"),
+        ("pearl", {"posterior_from_start": False}, "pearl-old"),
+        ("pearl", {"kl_lambda": 1.0}, "pearl-kl1"),
+        ("pearl", {"kl_lambda": 1.0, "updates": 2000}, "pearl-kl1-upd2000"),
+        ("pearl", {"kl_lambda": 1.0, "iterations": 60}, "pearl-kl1-it60"),
+        ("sac", {"kl_lambda": 1.0}, "sac"),  # the KL weight means nothing without z
+        ("sac", {"ae": {"enabled": False}}, "sac-state"),
+        ("sac", {"ae": {"enabled": True, "mode": "pool"}}, "sac-pool"),
+        ("sac_oracle", {"updates": 2000, "iterations": 60}, "sac_oracle-upd2000-it60"),
+    ],
+)
+def test_variant_names_are_relative_to_the_first_preset(tmp_path, compare, algo, changes, expected):
+    run = _run_dir(tmp_path, "run", algo, **changes)
+    assert compare.variant(run, {"algo": algo}) == expected
+
+
+def _stat(algo: str, mean: float, std: float | None = None) -> dict:
+    return {"algo": algo, "group": "inside", "after_mean": mean, "after_std": std,
+            "share_of_max": mean / 2750.0}  # fmt: skip
+
+
+def test_targets_hold_each_pearl_variant_against_the_baselines_of_its_budget(compare):
+    stats = [
+        _stat("pearl-kl1-it60", 1045.0),
+        _stat("sac", 300.0, 10.0),
+        _stat("sac-it60", 1189.0),
+        _stat("sac_oracle", 300.0),
+        _stat("sac_oracle-it60", 974.0),
+    ]
+    rows = {r["target"]: r for r in compare.targets(stats, 2750.0, 372.0)}
+    assert set(rows) == {
+        "pearl-kl1-it60 >= 90 % of the maximum",
+        "pearl-kl1-it60 >= 1.5 x random",
+        "pearl-kl1-it60 above sac-it60 by more than the seed spread",
+        "pearl-kl1-it60 within 10 % of sac_oracle-it60",
+    }
+    assert not rows["pearl-kl1-it60 >= 90 % of the maximum"]["met"]
+    assert rows["pearl-kl1-it60 >= 1.5 x random"]["met"]  # 2.81 x
+    # against sac-it60 (1189), not the 25-iteration sac (300) it would beat
+    assert not rows["pearl-kl1-it60 above sac-it60 by more than the seed spread"]["met"]
+    assert rows["pearl-kl1-it60 within 10 % of sac_oracle-it60"]["met"]  # 1.07 x
+
+
+def test_targets_need_the_pearl_variant_and_skip_missing_baselines(compare):
+    assert compare.targets([_stat("sac", 900.0)], 2750.0, 372.0) == []
+    rows = compare.targets([_stat("pearl", 2600.0)], 2750.0, 372.0)
+    assert [r["met"] for r in rows] == [True, True]  # no baselines: only the absolute targets
