@@ -7,12 +7,13 @@
 # reference-controller table in docs/results.md), 4 tasks refreshed per iteration with 250
 # prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
 # per iteration (one per env step), 25 iterations: 54k training env steps and 50k updates,
-# 33 min for PEARL on the 2-core machine (docs/results.md "Budget").
-# Session 5 moved two values, each on the study's evidence (docs/results.md, "The preset"):
-# KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of 2 seeds,
-# 1.0 learned in 3 of 3) and 2000 instead of 500 gradient steps per iteration (PEARL seed 0:
-# KL 1.0, 1166 inside the ranges against 550). Runs made before carry `algo.kl_lambda=0.1` or
-# `train.num_train_steps_per_itr=500` in their config.yaml; compare.py names them by it.
+# 28 - 35 min per run on the 2-core machine (docs/results.md, "Budget").
+# Session 5 moved two values on the study's evidence (docs/results.md, "The present
+# preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
+# 2 seeds, 1.0 learned in 3 of 3), and 2000 instead of 500 gradient steps per iteration
+# (PEARL with KL 1.0 over 3 seeds: 1065 inside the ranges against 760). Runs made before
+# carry `algo.kl_lambda: 0.1` or `train.num_train_steps_per_itr: 500` in their config.yaml,
+# and compare.py names them by it.
 defaults:
   - override /task: ball_lift
   - override /algo: pearl
