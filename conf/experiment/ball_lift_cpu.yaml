@@ -7,7 +7,7 @@
 # reference-controller table in docs/results.md), 4 tasks refreshed per iteration with 250
 # prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
 # per iteration (one per env step), 25 iterations: 54k training env steps and 50k updates,
-# 28 - 35 min per run on the 2-core machine (docs/results.md, "Budget").
+# 28 - 40 min per run on the 2-core machine (docs/results.md, "Budget").
 # Session 5 moved two values on the study's evidence (docs/results.md, "The present
 # preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
 # 2 seeds, 1.0 learned in 3 of 3), and 2000 instead of 500 gradient steps per iteration
