@@ -61,7 +61,7 @@ GROUPS = {
 ALGOS = ("pearl", "pearl-old", "sac", "sac_oracle")
 COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
           "sac_oracle": "tab:green"}  # fmt: skip
-#: Colours of the ablation variants (dashed), none of them one of ``COLORS``.
+#: Colours of the other variants (dashed, see ``variant_styles``), none of them in ``COLORS``.
 EXTRA_COLORS = ("tab:red", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:gray")
 #: What the variant names are relative to: the CPU preset as the study first ran it
 #: (sessions 2-4). Fixed on purpose, so that a run keeps its name in docs/results.md when the
@@ -217,11 +217,31 @@ def markdown_stats(stats: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def variant_colors(variants: set[str]) -> dict[str, str]:
-    """Colour per variant: ``COLORS`` for the preset's algorithms, ``EXTRA_COLORS`` in name order
-    for the ablation variants (drawn dashed), so both figures colour a variant alike."""
-    extra = sorted(v for v in variants if v not in COLORS)
-    return {**COLORS, **{v: EXTRA_COLORS[i % len(EXTRA_COLORS)] for i, v in enumerate(extra)}}
+def variant_styles(variants: set[str]) -> dict[str, tuple[str, str]]:
+    """(colour, line style) per variant, shared by both figures so a variant looks alike in each.
+
+    A variant's family is its name without the budget suffix and the KL weight (``pearl``,
+    ``pearl-old``, ``sac``, ``sac_oracle``); the AE ablations (``-state``, ``-pool``) are drawn
+    dashed. The shortest non-ablation variant of each family takes the family's colour from
+    ``COLORS`` and a solid line, so the present preset's runs (``pearl-kl1-upd2000``,
+    ``sac-upd2000``, ...) read like the first preset's; every other variant takes an
+    ``EXTRA_COLORS`` colour in name order, dashed."""
+    styles: dict[str, tuple[str, str]] = {}
+    taken: set[str] = set()
+
+    def family(v: str) -> str:
+        return re.sub(r"-kl[\d.e+-]+", "", BUDGET_SUFFIX.sub("", v))
+
+    def ablation(v: str) -> bool:
+        return family(v).endswith(("-state", "-pool"))
+
+    for v in sorted((v for v in variants if not ablation(v)), key=lambda v: (len(v), v)):
+        if family(v) in COLORS and family(v) not in taken:
+            taken.add(family(v))
+            styles[v] = (COLORS[family(v)], "-")
+    for i, v in enumerate(sorted(v for v in variants if v not in styles)):
+        styles[v] = (EXTRA_COLORS[i % len(EXTRA_COLORS)], "--")
+    return styles
 
 
 def plot_learning(runs: dict[str, dict], path: Path) -> Path:
@@ -233,7 +253,7 @@ def plot_learning(runs: dict[str, dict], path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
     styles = ("-", "--", ":", "-.")
-    colors = variant_colors({r["variant"] for r in runs.values()})
+    colors = {v: c for v, (c, _) in variant_styles({r["variant"] for r in runs.values()}).items()}
     for label, run in runs.items():
         s = run["summary"]
         key = "eval/test_return_posterior"
@@ -268,7 +288,7 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
                              sharey=True, squeeze=False)  # fmt: skip
     # Every variant present, the preset's algorithms first.
     present = {r["variant"] for r in runs.values()}
-    colors = variant_colors(present)
+    styles = variant_styles(present)
     variants = sorted(present, key=lambda v: (ALGOS.index(v) if v in ALGOS else len(ALGOS), v))
     for ax, group in zip(axes[0], groups):
         for algo in variants:
@@ -281,9 +301,8 @@ def plot_adaptation(runs: dict[str, dict], path: Path, randoms: dict[str, float]
                 continue
             y = np.stack(ys)
             k = np.arange(1, y.shape[1] + 1)
-            color = colors[algo]
-            ax.plot(k, y.mean(0), marker="o", color=color, label=f"{algo} ({len(ys)})",
-                    ls="-" if algo in COLORS else "--")  # fmt: skip
+            color, ls = styles[algo]
+            ax.plot(k, y.mean(0), marker="o", color=color, ls=ls, label=f"{algo} ({len(ys)})")
             if len(ys) > 1:
                 ax.fill_between(k, y.min(0), y.max(0), color=color, alpha=0.15)
         if group in randoms:

@@ -94,3 +94,21 @@ def test_targets_need_the_pearl_variant_and_skip_missing_baselines(compare):
     assert compare.targets([_stat("sac", 900.0)], 2750.0, 372.0) == []
     rows = compare.targets([_stat("pearl", 2600.0)], 2750.0, 372.0)
     assert [r["met"] for r in rows] == [True, True]  # no baselines: only the absolute targets
+
+
+def test_each_preset_draws_its_own_runs_solid_in_the_family_colours(compare):
+    first = compare.variant_styles({"pearl", "pearl-kl1", "sac", "sac_oracle", "sac-state"})
+    present = compare.variant_styles(
+        {"pearl-kl1-upd2000", "sac-upd2000", "sac_oracle-upd2000", "pearl-kl1-state-upd2000"}
+    )
+    for styles in (first, present):
+        solid = {v: c for v, (c, ls) in styles.items() if ls == "-"}
+        assert sorted(solid.values()) == sorted(
+            compare.COLORS[a] for a in ("pearl", "sac", "sac_oracle")
+        )
+        colours = [c for c, _ in styles.values()]
+        assert len(set(colours)) == len(colours)  # no two variants alike
+    assert first["pearl"] == present["pearl-kl1-upd2000"] == (compare.COLORS["pearl"], "-")
+    # The 10x KL weight beside the reference's is a variant, and an AE ablation is never solid.
+    assert first["pearl-kl1"][1] == "--"
+    assert first["sac-state"][1] == present["pearl-kl1-state-upd2000"][1] == "--"
