@@ -85,6 +85,36 @@ def write_json(path: str | Path, payload: Mapping[str, Any]) -> Path:
     return path
 
 
+def plot_snapshots(
+    rows: Mapping[str, Mapping[str, Any]], path: Path, times: tuple[float, ...] = (1, 3, 5, 8)
+) -> Path:
+    """Rendered frames at ``times`` (s), one row per episode of ``rows`` (name -> episode with
+    ``frames`` and ``times``, as ``run_vector_episodes`` returns it), to a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(rows), len(times), figsize=(2.2 * len(times), 2.3 * len(rows)),
+                             dpi=100, squeeze=False)  # fmt: skip
+    for r, (name, ep) in enumerate(rows.items()):
+        dt = float(ep["times"][1] - ep["times"][0]) if len(ep["times"]) > 1 else 1.0
+        for c, t in enumerate(times):
+            k = min(round(t / dt), len(ep["frames"]) - 1)
+            ax = axes[r, c]
+            ax.imshow(ep["frames"][k])
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(f"t = {k * dt:.1f} s", fontsize=9)
+            if c == 0:
+                ax.set_ylabel(name, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def _to_builtin(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         return x.tolist()

@@ -51,6 +51,7 @@ from common import (  # noqa: E402
     init_taichi,
     machine,
     make_family,
+    plot_snapshots,
     task_sets,
     write_json,
 )
@@ -208,34 +209,6 @@ def plot_traces(results: dict[str, list[dict]], path: Path) -> Path:
     return path
 
 
-def plot_snapshots(results: dict[str, list[dict]], path: Path, times: tuple = (1, 3, 5, 8)) -> Path:
-    """Rendered frames of train task 0 at ``times`` (s), one row per controller, to a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = {k: v[0] for k, v in results.items() if k in ("random", "constant", "pd")}
-    fig, axes = plt.subplots(len(rows), len(times), figsize=(2.2 * len(times), 2.3 * len(rows)),
-                             dpi=100, squeeze=False)  # fmt: skip
-    for r, (name, ep) in enumerate(rows.items()):
-        dt = float(ep["times"][1] - ep["times"][0]) if len(ep["times"]) > 1 else 1.0
-        for c, t in enumerate(times):
-            k = min(round(t / dt), len(ep["frames"]) - 1)
-            ax = axes[r, c]
-            ax.imshow(ep["frames"][k])
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if r == 0:
-                ax.set_title(f"t = {k * dt:.1f} s", fontsize=9)
-            if c == 0:
-                ax.set_ylabel(name)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Run the study (module docstring); returns the JSON payload."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -277,7 +250,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     png = plot_traces(results, out / "controllers_height.png")
     videos = {}
     if args.video:
-        snaps = plot_snapshots(results, out / "controllers_snapshots.png")
+        rows = {k: v[0] for k, v in results.items() if k in ("random", "constant", "pd")}
+        snaps = plot_snapshots(rows, out / "controllers_snapshots.png")
         videos["snapshots_png"] = str(snaps)
         from pearl_fluid.envs.video import write_video
 

@@ -24,6 +24,8 @@ the traced episode). Written to ``--out-dir`` (default ``docs/figures/results``)
 
 - ``trained_height.png``: ball height vs time, one row per controller, with the target line and
   the +-``--band`` band (the seed's Figures 6 to 8);
+- ``trained_snapshots.png``: rendered frames at ``--snapshot-times`` (s), one row per
+  controller (random and PD included);
 - ``trained_<label>.mp4`` per trained controller (the first ``--video-steps`` steps);
 - ``trained_traces.json``: the task, seeds, every return, time within the band, the traces,
   command, machine and wall time.
@@ -53,7 +55,7 @@ ROOT = str(Path(__file__).resolve().parents[2])
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from common import BAND, band_fraction, machine, write_json  # noqa: E402
+from common import BAND, band_fraction, machine, plot_snapshots, write_json  # noqa: E402
 from compare import variant  # noqa: E402
 
 
@@ -178,6 +180,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--steps", type=int, default=250, help="steps per episode (0.04 s each)")
     p.add_argument("--band", type=float, default=BAND, help="band around the target (m)")
     p.add_argument("--video-steps", type=int, default=250, help="steps per MP4 (0 = none)")
+    p.add_argument(
+        "--snapshot-times",
+        type=float,
+        nargs="*",
+        default=[1.0, 3.0, 5.0, 8.0],
+        help="times (s) of the snapshot columns; given with no value: no snapshots",
+    )
     p.add_argument("--out-dir", type=Path, default=Path("docs/figures/results"))
     args = p.parse_args(argv)
     if args.steps < 1 or args.context < 1 or args.task_index < 0 or args.video_steps < 0:
@@ -208,6 +217,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         task_seed = cfg0.task.test_seed if args.split == "test" else cfg0.task.train_seed
     task = family.sample(args.task_index + 1, args.split, int(task_seed))[args.task_index]
     horizon = min(args.steps, int(cfg0.task.max_episode_steps or family.max_episode_steps))
+    duration = horizon * family.config.control_period
+    late = [t for t in args.snapshot_times if not 0 <= t <= duration]
+    if late:  # before any episode runs
+        p.error(f"--snapshot-times {late} lie outside the {duration:g} s episode")
 
     controllers: dict[str, Any] = {}
     notes: dict[str, Any] = {}
@@ -248,9 +261,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     venv = family.make_vector_env([task] * len(names))
     ctrls = [RandomController(seed=args.seed), PDController(venv, index=1)]
     ctrls += list(controllers.values())
-    trained_idx = tuple(range(2, len(names))) if args.video_steps else ()
+    # frames of every controller for the snapshots, of the trained ones for their MP4s
+    if args.snapshot_times:
+        render_idx = tuple(range(len(names)))
+    else:
+        render_idx = tuple(range(2, len(names))) if args.video_steps else ()
     t0 = time.perf_counter()
-    eps = run_vector_episodes(ctrls, venv, [args.seed] * len(names), horizon, trained_idx)
+    eps = run_vector_episodes(ctrls, venv, [args.seed] * len(names), horizon, render_idx)
     venv.close()
     print(f"  traced episode: {time.perf_counter() - t0:.0f} s", flush=True)
     max_return = float(
@@ -269,6 +286,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     out = args.out_dir
     png = plot_traces(episodes, args.band, title, out / "trained_height.png")
+    snaps = None
+    if args.snapshot_times:
+        snaps = str(
+            plot_snapshots(episodes, out / "trained_snapshots.png", tuple(args.snapshot_times))
+        )
     videos = {}
     if args.video_steps:
         from pearl_fluid.envs.video import write_video
@@ -302,6 +324,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for name, e in episodes.items()
         },
         "figure": str(png),
+        "snapshots": snaps,
         "videos": videos,
     }
     payload["args"].pop("runs")
