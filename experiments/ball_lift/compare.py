@@ -346,8 +346,9 @@ def main() -> None:
         s = run["summary"]
         runs[f"{run['variant']} s{s['seed']}"] = run
     max_return = MAX_REWARD_PER_STEP * args.horizon
+    w = max(22, *(len(label) for label in runs))  # the label column fits the longest name
     header = (
-        f"{'run':<22} {'env steps':>9} {'grad steps':>10} {'wall min':>8} "
+        f"{'run':<{w}} {'env steps':>9} {'grad steps':>10} {'wall min':>8} "
         f"{'meta-test by k (held-out)':>28} {'% of max':>8} {'x random':>8} {'groups':>20}"
     )
     print(header)
@@ -357,20 +358,21 @@ def main() -> None:
         by_k = " / ".join(f"{r:.0f}" for r in mt["return_by_episode"])
         after = mt["return_posterior"]
         print(
-            f"{label:<22} {s['env_steps']:>9} {s['grad_steps']:>10} "
+            f"{label:<{w}} {s['env_steps']:>9} {s['grad_steps']:>10} "
             f"{s['wall_time_s'] / 60:>8.1f} {by_k:>28} {after / max_return:>8.1%} "
             f"{after / args.random:>8.2f} {','.join(run['groups']):>20}"
         )
     randoms = {"inside": args.random_inside, "outside": args.random}
     stats = group_stats(runs, max_return, randoms)
     print()
+    wa = max(18, *(len(r["algo"]) for r in stats)) if stats else 18
     print(
-        f"{'algo':<18} {'group':<8} {'seeds':<8} {'before k=1':>10} {'after k=K':>10} "
+        f"{'algo':<{wa}} {'group':<8} {'seeds':<8} {'before k=1':>10} {'after k=K':>10} "
         f"{'std seeds':>9} {'min - max':>11} {'% of max':>8} {'x random':>8}"
     )
     for r in stats:
         print(
-            f"{r['algo']:<18} {r['group']:<8} {','.join(map(str, r['seeds'])):<8} "
+            f"{r['algo']:<{wa}} {r['group']:<8} {','.join(map(str, r['seeds'])):<8} "
             f"{r['before_mean']:>10.0f} {r['after_mean']:>10.0f} {_fmt(r['after_std']):>9} "
             f"{r['after_min']:>5.0f}-{r['after_max']:<5.0f} {r['share_of_max']:>8.1%} "
             f"{_fmt(r['x_random'], '.2f'):>8}"
