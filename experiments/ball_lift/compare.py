@@ -182,18 +182,24 @@ def _targets_of(name: str, stats: list[dict], max_return: float, random_inside: 
          f"{p['after_mean'] / random_inside:.2f} x"),
     ]  # fmt: skip
     if b is not None:
-        spread = max(x["after_std"] or 0.0 for x in (p, b))
-        rows.append(
-            (f"PEARL above {sac} by more than the seed spread",
-             p["after_mean"] - b["after_mean"] > spread,
-             f"{p['after_mean'] - b['after_mean']:+.0f} vs spread {spread:.0f}")
-        )  # fmt: skip
+        gap = p["after_mean"] - b["after_mean"]
+        if p["after_std"] is None or b["after_std"] is None:
+            # one seed on either side: no spread to hold the gap against, so no verdict
+            rows.append((f"PEARL above {sac} by more than the seed spread", None,
+                         f"{gap:+.0f}, one seed: no spread"))  # fmt: skip
+        else:
+            spread = max(p["after_std"], b["after_std"])
+            rows.append((f"PEARL above {sac} by more than the seed spread", gap > spread,
+                         f"{gap:+.0f} vs spread {spread:.0f}"))  # fmt: skip
     if o is not None:
         rows.append(
             (f"PEARL within 10 % of {oracle}", p["after_mean"] >= 0.9 * o["after_mean"],
              f"{p['after_mean'] / o['after_mean']:.2f} x {oracle}")
         )  # fmt: skip
-    return [{"target": t.replace("PEARL", name), "met": bool(m), "value": v} for t, m, v in rows]
+    return [
+        {"target": t.replace("PEARL", name), "met": None if m is None else bool(m), "value": v}
+        for t, m, v in rows
+    ]
 
 
 def _fmt(x: float | None, spec: str = ".0f") -> str:
@@ -383,7 +389,8 @@ def main() -> None:
     if checks:
         print("\nissue 7 targets (inside group):")
         for c in checks:
-            print(f"  {'met    ' if c['met'] else 'NOT met'}  {c['target']}: {c['value']}")
+            verdict = {True: "met    ", False: "NOT met", None: "n/a    "}[c["met"]]
+            print(f"  {verdict}  {c['target']}: {c['value']}")
     figures = {}
     if args.figures is not None:
         args.figures.mkdir(parents=True, exist_ok=True)

@@ -85,9 +85,23 @@ def test_targets_hold_each_pearl_variant_against_the_baselines_of_its_budget(com
     }
     assert not rows["pearl-kl1-it60 >= 90 % of the maximum"]["met"]
     assert rows["pearl-kl1-it60 >= 1.5 x random"]["met"]  # 2.81 x
-    # against sac-it60 (1189), not the 25-iteration sac (300) it would beat
-    assert not rows["pearl-kl1-it60 above sac-it60 by more than the seed spread"]["met"]
+    # against sac-it60 (1189), not the 25-iteration sac (300) it would beat; one seed each,
+    # so there is no spread to hold the gap against: no verdict
+    above = rows["pearl-kl1-it60 above sac-it60 by more than the seed spread"]
+    assert above["met"] is None and above["value"].startswith("-144")
     assert rows["pearl-kl1-it60 within 10 % of sac_oracle-it60"]["met"]  # 1.07 x
+
+
+def test_above_sac_needs_a_margin_beyond_the_larger_seed_spread(compare):
+    def above(pearl_std, sac_std):
+        stats = [_stat("pearl", 1200.0, pearl_std), _stat("sac", 1100.0, sac_std)]
+        (row,) = [r for r in compare.targets(stats, 2750.0, 372.0) if "above" in r["target"]]
+        return row["met"]
+
+    assert above(50.0, 20.0)  # +100 against a spread of 50
+    assert not above(150.0, 20.0)  # inside PEARL's spread
+    assert not above(20.0, 150.0)  # inside sac's
+    assert above(None, 20.0) is None  # one PEARL seed: no verdict either way
 
 
 def test_targets_need_the_pearl_variant_and_skip_missing_baselines(compare):
