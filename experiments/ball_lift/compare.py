@@ -160,7 +160,9 @@ def group_stats(runs: dict[str, dict], max_return: float, randoms: dict) -> list
 
 def targets(stats: list[dict], max_return: float, random_inside: float) -> list[dict]:
     """Issue 7's learning targets on the inside group, for each PEARL variant present, against
-    the baselines of the same budget (``pearl-kl1-it60`` against ``sac-it60``)."""
+    the baselines of the same budget (``pearl-kl1-it60`` against ``sac-it60``) and, where they
+    were run, the same observation (``pearl-kl1-state-upd2000`` against ``sac-state-upd2000``,
+    else ``sac-upd2000``)."""
     names = sorted({r["algo"] for r in stats if r["algo"].startswith("pearl")})
     out = []
     for name in names:
@@ -171,7 +173,14 @@ def targets(stats: list[dict], max_return: float, random_inside: float) -> list[
 def _targets_of(name: str, stats: list[dict], max_return: float, random_inside: float) -> list:
     s = {(r["algo"], r["group"]): r for r in stats}
     budget = BUDGET_SUFFIX.search(name).group(0)
-    sac, oracle = "sac" + budget, "sac_oracle" + budget
+    # the baselines with the same observation (-state, -pool) where they were run, else the
+    # preset's (AE latent)
+    obs = next((o for o in ("-state", "-pool") if BUDGET_SUFFIX.sub("", name).endswith(o)), "")
+    present = {r["algo"] for r in stats}
+    sac, oracle = (
+        a + obs + budget if a + obs + budget in present else a + budget
+        for a in ("sac", "sac_oracle")
+    )
     p, b, o = (s.get((a, "inside")) for a in (name, sac, oracle))
     if p is None:
         return []

@@ -79,6 +79,18 @@ def test_targets_hold_each_pearl_variant_against_the_baselines_of_its_budget(com
     assert rows["pearl-kl1-it60 within 10 % of sac_oracle-it60"]["met"]  # 1.07 x
 
 
+def test_an_ablated_pearl_meets_the_baseline_with_its_observation_where_there_is_one(compare):
+    def baselines(stats):
+        rows = compare.targets(stats, 2750.0, 372.0)
+        return {r["target"].split(" ")[2] for r in rows if " above " in r["target"]}
+
+    pearl = _stat("pearl-kl1-state-upd2000", 1239.0, 270.0)
+    plain = [_stat("sac-upd2000", 1094.0, 13.0)]
+    assert baselines([pearl, *plain]) == {"sac-upd2000"}  # no state-only sac: the preset's
+    state = [*plain, _stat("sac-state-upd2000", 1000.0, 20.0)]
+    assert baselines([pearl, *state]) == {"sac-state-upd2000"}
+
+
 def test_above_sac_needs_a_margin_beyond_the_larger_seed_spread(compare):
     def above(pearl_std, sac_std):
         stats = [_stat("pearl", 1200.0, pearl_std), _stat("sac", 1100.0, sac_std)]
