@@ -69,6 +69,14 @@ EXTRA_COLORS = ("tab:red", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "ta
 REFERENCE = {"kl_lambda": 0.1, "num_train_steps_per_itr": 500, "num_iterations": 25}
 #: The budget part of a variant name; a PEARL variant is held against the baselines with it.
 BUDGET_SUFFIX = re.compile(r"(-upd\d+)?(-it\d+)?$")
+#: The observation part of a variant name (the AE ablation): state only, pooled raw field.
+OBSERVATION_SUFFIXES = ("-state", "-pool")
+
+
+def _observation(name: str) -> str:
+    """``-state`` / ``-pool`` for an AE-ablation variant, else ``""`` (the AE latent)."""
+    base = BUDGET_SUFFIX.sub("", name)
+    return next((o for o in OBSERVATION_SUFFIXES if base.endswith(o)), "")
 
 
 def variant(run_dir: Path, summary: dict[str, Any]) -> str:
@@ -175,7 +183,7 @@ def _targets_of(name: str, stats: list[dict], max_return: float, random_inside: 
     budget = BUDGET_SUFFIX.search(name).group(0)
     # the baselines with the same observation (-state, -pool) where they were run, else the
     # preset's (AE latent)
-    obs = next((o for o in ("-state", "-pool") if BUDGET_SUFFIX.sub("", name).endswith(o)), "")
+    obs = _observation(name)
     present = {r["algo"] for r in stats}
     sac, oracle = (
         a + obs + budget if a + obs + budget in present else a + budget
@@ -247,10 +255,7 @@ def variant_styles(variants: set[str]) -> dict[str, tuple[str, str]]:
     def family(v: str) -> str:
         return re.sub(r"-kl[\d.e+-]+", "", BUDGET_SUFFIX.sub("", v))
 
-    def ablation(v: str) -> bool:
-        return family(v).endswith(("-state", "-pool"))
-
-    for v in sorted((v for v in variants if not ablation(v)), key=lambda v: (len(v), v)):
+    for v in sorted((v for v in variants if not _observation(v)), key=lambda v: (len(v), v)):
         if family(v) in COLORS and family(v) not in taken:
             taken.add(family(v))
             styles[v] = (COLORS[family(v)], "-")
