@@ -6,14 +6,19 @@
 # Budget: 16 training simulators, 250-step episodes (10 s simulated, the horizon of the
 # reference-controller table in docs/results.md), 4 tasks refreshed per iteration with 250
 # prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
-# per iteration (one per env step), 25 iterations: 54k training env steps and 50k updates,
-# 28 - 40 min per run on the 2-core machine (docs/results.md, "Budget").
+# per iteration (one per env step), 60 iterations: 124k training env steps and 120k updates,
+# 62 - 73 min per run on the 2-core machine with two runs side by side (docs/results.md,
+# "Budget").
 # Session 5 moved two values on the study's evidence (docs/results.md, "The present
 # preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
 # 2 seeds, 1.0 learned in 3 of 3), and 2000 instead of 500 gradient steps per iteration
 # (PEARL with KL 1.0 over 3 seeds: 1065 inside the ranges against 760). Runs made before
 # carry `algo.kl_lambda: 0.1` or `train.num_train_steps_per_itr: 500` in their config.yaml,
-# and compare.py names them by it.
+# and compare.py names them by it. Session 7 raised the budget from 25 to 60 iterations: 6
+# runs of 60 iterations (PEARL 3 seeds, `sac` 2, `sac_oracle` 1) took 62 - 73 min, and PEARL
+# went from 1065 to 1520 inside the ranges, above `sac` (1283) by more than the seed spread.
+# `train.num_iterations=25` reproduces the sessions 5 - 6 runs (resume is exact, so a
+# 60-iteration run passes through the same state at iteration 25).
 defaults:
   - override /task: ball_lift
   - override /algo: pearl
@@ -41,7 +46,7 @@ logger:
   mode: offline
   video: true
 train:
-  num_iterations: 25
+  num_iterations: 60  # the 90-minute budget; 25 (sessions 5 - 6) left every curve rising
   num_initial_steps: 250  # one prior-z episode per training simulator
   num_tasks_sample: 4
   num_steps_prior: 250
@@ -60,7 +65,9 @@ train:
   num_exp_traj_eval: 1
   num_eval_episodes: 2
   checkpoint_every: 5
-  replay_buffer_size: 10000  # per task; a task gets about 250 + 10 x 500 = 5250 steps
+  # per task; over 60 iterations a task gets about 250 + 60 x 4 / 16 x 500 = 7750 steps, so
+  # nothing is evicted
+  replay_buffer_size: 10000
 meta_test:
   num_tasks: 8
   num_episodes: 3

@@ -83,8 +83,8 @@ def variant(run_dir: Path, summary: dict[str, Any]) -> str:
     """The algorithm variant of a run: its ``algo``, ``pearl-old`` for the old schedule, and a
     suffix per change from ``REFERENCE`` (``-kl<lambda>`` for another KL weight, ``-state`` without
     the field, ``-pool`` for the pooled raw field, ``-upd<N>`` for another number of gradient
-    steps per iteration, ``-it<N>`` for a budget other than the CPU preset's 25 iterations, e.g.
-    a run extended with ``train.resume``)."""
+    steps per iteration, ``-it<N>`` for a budget other than the first preset's 25 iterations, e.g.
+    ``-it60`` for the CPU preset since session 7)."""
     algo = str(summary["algo"])
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     name = algo
