@@ -246,8 +246,8 @@ def variant_styles(variants: set[str]) -> dict[str, tuple[str, str]]:
     A variant's family is its name without the budget suffix and the KL weight (``pearl``,
     ``pearl-old``, ``sac``, ``sac_oracle``); the AE ablations (``-state``, ``-pool``) are drawn
     dashed. The shortest non-ablation variant of each family takes the family's colour from
-    ``COLORS`` and a solid line, so the present preset's runs (``pearl-kl1-upd2000``,
-    ``sac-upd2000``, ...) read like the first preset's; every other variant takes an
+    ``COLORS`` and a solid line, so a figure of one preset's runs (``pearl-kl1-upd2000-it60``,
+    ``sac-upd2000-it60``, ...) reads like the first preset's; every other variant takes an
     ``EXTRA_COLORS`` colour in name order, dashed."""
     styles: dict[str, tuple[str, str]] = {}
     taken: set[str] = set()
