@@ -7,15 +7,15 @@
 # reference-controller table in docs/results.md), 4 tasks refreshed per iteration with 250
 # prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
 # per iteration (one per env step), 60 iterations: 124k training env steps and 120k updates,
-# 62 - 73 min per run on the 2-core machine with two runs side by side (docs/results.md,
+# 62 - 81 min per run on the 2-core machine with two runs side by side (docs/results.md,
 # "Budget").
 # Session 5 moved two values on the study's evidence (docs/results.md, "The present
 # preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
 # 2 seeds, 1.0 learned in 3 of 3), and 2000 instead of 500 gradient steps per iteration
 # (PEARL with KL 1.0 over 3 seeds: 1065 inside the ranges against 760). Runs made before
 # carry `algo.kl_lambda: 0.1` or `train.num_train_steps_per_itr: 500` in their config.yaml,
-# and compare.py names them by it. Session 7 raised the budget from 25 to 60 iterations: 6
-# runs of 60 iterations (PEARL 3 seeds, `sac` 2, `sac_oracle` 1) took 62 - 73 min, and PEARL
+# and compare.py names them by it. Session 7 raised the budget from 25 to 60 iterations: 7
+# runs of 60 iterations (PEARL 3 seeds, `sac` 2, `sac_oracle` 2) took 62 - 81 min, and PEARL
 # went from 1065 to 1520 inside the ranges, above `sac` (1283) by more than the seed spread.
 # `train.num_iterations=25` reproduces the sessions 5 - 6 runs (resume is exact, so a
 # 60-iteration run passes through the same state at iteration 25).
