@@ -9,8 +9,8 @@
 # per iteration (one per env step), 60 iterations: 124k training env steps and 120k updates,
 # 62 - 81 min per run on the 2-core machine with two runs side by side (docs/results.md,
 # "Budget").
-# Session 5 moved two values on the study's evidence (docs/results.md, "The present
-# preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
+# Session 5 moved two values on the study's evidence (docs/results.md, "The
+# 25-iteration preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
 # 2 seeds, 1.0 learned in 3 of 3), and 2000 instead of 500 gradient steps per iteration
 # (PEARL with KL 1.0 over 3 seeds: 1065 inside the ranges against 760). Runs made before
 # carry `algo.kl_lambda: 0.1` or `train.num_train_steps_per_itr: 500` in their config.yaml,
