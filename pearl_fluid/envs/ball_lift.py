@@ -1,9 +1,11 @@
 """BallLift: hold a rigid ball at a target height with a turbulent water jet.
 
-A tube stands on the floor of a box (open on the left, right and bottom, so water drains and
-its particles are recycled; the top bounces). The ball stays in the box: a net at ``ball_floor``
-(default 0.15 m, just above the tube's outlet; water passes through it) catches it, so the jet
-can lift a resting ball again. The tube ejects water (or jelly) continuously, with an
+A tube stands on the floor of a box that is the seed's: open on the left, right and bottom,
+so water drains and its particles are recycled, and the top bounces. The ball is held only by
+the top and by a net at ``ball_floor`` (default 0.15 m, just above the tube's outlet; water
+passes through it), which catches it so the jet can lift a resting ball again. A ball pushed
+out through an open side is lost and ends the episode. (``ball_walls=True`` makes the open
+sides walls for the ball, as release 0.1.0 did; that is not the seed's box.) The tube ejects water (or jelly) continuously, with an
 Ornstein-Uhlenbeck fluctuation of speed and direction at the outlet, so no fixed tube position
 and angle keeps the ball at the target: the controller must react. The agent controls the
 tube's horizontal and angular acceleration.
@@ -60,10 +62,11 @@ None = the seed's ``v_max = max(jet_speed, sqrt(2 g (H - 2 r)))``). Both terms a
 | termination | condition |
 |---|---|
 | ``truncated`` | after ``max_episode_steps`` steps (default 250 = 10 s) |
-| ``terminated`` | only if the simulation went non-finite (``info["nonfinite"]``, reward 0) |
+| ``terminated`` | the ball's centre left the box through an open side (``info["ball_left_box"]``, reward 0) |
+| ``terminated`` | the simulation went non-finite (``info["nonfinite"]``, reward 0) |
 
 ``info``: ``ball_height`` (m), ``target_height`` (m), ``reward_height``, ``reward_velocity``,
-``nonfinite`` (bool), ``clipped_actions`` (int), ``time`` (s into the episode), ``particles``
+``nonfinite`` (bool), ``ball_left_box`` (bool), ``clipped_actions`` (int), ``time`` (s into the episode), ``particles``
 (active count), ``dropped_particles`` (emissions lost to a full pool, cumulative).
 
 Reset: the tube stands at the centre +- ``tube_start_spread``, upright and still; the ball
@@ -126,6 +129,7 @@ def step_info(obs: Mapping[str, Any], e: int, sim: BallLiftSim, clipped: int) ->
         "reward_height": float(obs["reward_height"][e]),
         "reward_velocity": float(obs["reward_velocity"][e]),
         "nonfinite": bool(obs["nonfinite"][e]),
+        "ball_left_box": bool(obs["ball_left_box"][e]),
         "clipped_actions": int(clipped),
         "time": float(sim.steps[e] * sim.step_duration),
         "particles": int(obs["particles"][e]),
@@ -149,6 +153,9 @@ class BallLift(gym.Env):
             defaults); a ``TaskParams`` of ``ball_lift`` works.
         config: a ``BallLiftConfig`` or a mapping of its fields (None = defaults).
         render_mode: only ``"rgb_array"``.
+        planning_envs: extra environments in the same batched solver that the episode never
+            steps: scratch clones for a planner (``pearl_fluid.envs.mpc``), which copies the
+            real env (env 0) into them with ``sim.copy_env``.
 
     Taichi must be importable; if it is not initialised yet, the solver initialises it.
     """
@@ -160,12 +167,18 @@ class BallLift(gym.Env):
         task: Mapping[str, Any] | None = None,
         config: BallLiftConfig | Mapping[str, Any] | None = None,
         render_mode: str = "rgb_array",
+        planning_envs: int = 0,
     ) -> None:
         if render_mode != "rgb_array":
             raise ValueError(f"render_mode must be 'rgb_array', got {render_mode!r}")
+        if isinstance(planning_envs, bool) or not isinstance(planning_envs, int):
+            raise TypeError(f"planning_envs must be an int, got {planning_envs!r}")
+        if not 0 <= planning_envs <= 256:
+            raise ValueError(f"planning_envs={planning_envs} out of range; allowed [0, 256]")
         self.config = make_config(config)
         self.render_mode = render_mode
-        self.sim = BallLiftSim([task], self.config)
+        self.sim = BallLiftSim([task] * (1 + planning_envs), self.config)
+        self.planning_envs = planning_envs
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.sim.step_duration)}
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self.observation_space = make_observation_space(self.config)
@@ -206,7 +219,7 @@ class BallLift(gym.Env):
         self.clipped_action_count += n_clipped
         self.sim.run(a[None, :], [0])
         obs = self.sim.observe()
-        terminated = bool(obs["nonfinite"][0])
+        terminated = bool(obs["nonfinite"][0] or obs["ball_left_box"][0])
         truncated = bool(self.sim.steps[0] >= self.config.max_episode_steps) and not terminated
         self._done = terminated or truncated
         self._last, self._last_reward = obs, float(obs["reward"][0])

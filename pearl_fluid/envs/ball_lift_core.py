@@ -66,7 +66,9 @@ class BallLiftSim:
         self.config = config
         self.num_envs = len(tasks)
         self.tasks = [complete_task(t) for t in tasks]
-        solver_cfg = SolverConfig(**{**dict(config.solver), "n_envs": self.num_envs})
+        solver_cfg = SolverConfig(
+            **{**dict(config.solver), "n_envs": self.num_envs, "ball_in_box": config.ball_walls}
+        )
         self.solver = Solver(solver_cfg)
         self.solver_config = solver_cfg
         self.domain = tuple(float(d) for d in solver_cfg.domain)
@@ -158,6 +160,44 @@ class BallLiftSim:
         s.add_ball((ball_x, ball_y), r, t["ball_density"], env=e)
         self.steps[e] = 0
 
+    # ---- snapshots (planners branch the real env into clones of this batch) -----------
+    def copy_env(self, src: int, dst: int) -> None:
+        """Make env ``dst`` an exact copy of env ``src``: the solver state (device-side, see
+        ``Solver.copy_env``), the task and the episode's step count."""
+        self.solver.copy_env(src, dst)
+        self._copy_host(src, dst)
+
+    def get_state(self, e: int) -> dict[str, np.ndarray]:
+        """Env ``e``'s snapshot: the solver's ``get_state`` plus ``sim/steps`` and the task
+        (``task/<name>``), all NumPy arrays."""
+        out = self.solver.get_state(e)
+        out["sim/steps"] = np.asarray(self.steps[e], dtype=np.int64)
+        for key, value in self.tasks[e].items():
+            out[f"task/{key}"] = np.asarray(value)
+        return out
+
+    def set_state(self, e: int, state: Mapping[str, Any]) -> None:
+        """Restore a ``get_state`` snapshot into env ``e`` (task first, so a bad task is
+        refused before the solver is touched)."""
+        task = {k[len("task/") :]: v for k, v in state.items() if k.startswith("task/")}
+        if "sim/steps" not in state or not task:
+            raise ValueError("state lacks sim/steps or task/* entries: not a BallLiftSim snapshot")
+        task = {
+            k: (str(v) if np.asarray(v).dtype.kind in "US" else float(v)) for k, v in task.items()
+        }
+        solver_state = {k: v for k, v in state.items() if not k.startswith(("task/", "sim/"))}
+        self.solver._check_state(solver_state)
+        self.apply_task(e, task)
+        self.solver.set_state(e, solver_state)
+        self.steps[e] = int(np.asarray(state["sim/steps"]))
+        self._last_read = None
+
+    def _copy_host(self, src: int, dst: int) -> None:
+        self.tasks[dst] = dict(self.tasks[src])
+        for arr in (self.accel_limits, self.n_c, self.n_v, self.target, self.radius, self.steps):
+            arr[dst] = arr[src]
+        self._last_read = None
+
     def seed_turbulence(self, e: int, seed: int) -> None:
         """Reseed env ``e``'s turbulence generator so an episode depends only on its seed."""
         self.solver.set_params(e, seed=seed)
@@ -186,14 +226,20 @@ class BallLiftSim:
         self.timing["solver"] += time.perf_counter() - t0
         self.steps[list(envs)] += 1
 
-    def observe(self) -> dict[str, Any]:
+    def observe(self, with_field: bool = True) -> dict[str, Any]:
         """Batched read-outs, observation pieces and rewards of every env.
+
+        Args:
+            with_field: sample the velocity field (when the config observes it); planners
+                that need only rewards skip it.
 
         Returns:
             dict with ``state`` (E, 11) float32, ``field`` (E, 3, H, W) float32 or None,
             ``height`` (E,), ``reward`` (E,), ``reward_height`` (E,), ``reward_velocity`` (E,),
-            ``nonfinite`` (E,) bool, ``balls``, ``tubes`` (the solver's dicts), ``particles``
-            (E,) active particle counts, ``dropped`` (E,) cumulative dropped emissions.
+            ``nonfinite`` (E,) bool, ``ball_left_box`` (E,) bool (the centre is outside the
+            box: it left through an open side; its reward is 0), ``balls``, ``tubes`` (the
+            solver's dicts), ``particles`` (E,) active particle counts, ``dropped`` (E,)
+            cumulative dropped emissions.
         """
         t0 = time.perf_counter()
         s, cfg = self.solver, self.config
@@ -235,9 +281,11 @@ class BallLiftSim:
             cfg.reward_weight_height,
             cfg.reward_weight_velocity,
         )
-        r_h = np.where(nonfinite, 0.0, np.nan_to_num(r_h))
-        r_v = np.where(nonfinite, 0.0, np.nan_to_num(r_v))
-        field_obs = self.sample_field() if cfg.observe_field else None
+        left = ~nonfinite & s.ball_outside(pos)
+        no_reward = nonfinite | left
+        r_h = np.where(no_reward, 0.0, np.nan_to_num(r_h))
+        r_v = np.where(no_reward, 0.0, np.nan_to_num(r_v))
+        field_obs = self.sample_field() if cfg.observe_field and with_field else None
         self._last_read = (balls, tubes)
         self.timing["observe"] += time.perf_counter() - t0
         return {
@@ -248,6 +296,7 @@ class BallLiftSim:
             "reward_height": r_h,
             "reward_velocity": r_v,
             "nonfinite": nonfinite,
+            "ball_left_box": left,
             "balls": balls,
             "tubes": tubes,
             "particles": np.asarray(s.particle_counts()),

@@ -80,6 +80,12 @@ class BallLiftConfig:
         ball_floor: height in m of the net that catches the ball (water passes through it):
             a resting ball lies on it, above the tube's outlet, where the jet can lift it
             again. None = tube length + 0.03 m; 0 = the box floor.
+        ball_walls: the open sides of the box are walls for the ball (slip; water still
+            drains through them). False (default) is the seed's box: the ball is held only
+            by the bouncing top and by the net, and a ball whose centre leaves through an
+            open side ends the episode (``terminated``, ``info["ball_left_box"]``). True keeps
+            the ball in on every side, as release 0.1.0 did; it is not the seed's box, and a
+            tilted jet can then pin the ball against a side wall.
         render_width: width of ``render()`` frames in pixels.
         solver: overrides of the solver's ``SolverConfig`` (e.g. ``n_grid``, ``max_particles``,
             ``arch``); ``n_envs`` is set by the env.
@@ -100,6 +106,7 @@ class BallLiftConfig:
     ball_start_spread: float = 0.03
     ball_start_gap: float = 0.05
     ball_floor: float | None = None
+    ball_walls: bool = False
     render_width: int = 256
     solver: dict[str, Any] = field(default_factory=dict)
 
@@ -136,6 +143,10 @@ class BallLiftConfig:
         res = tuple(self.field_resolution)
         if len(res) != 2 or not all(isinstance(r, int) and 4 <= r <= 512 for r in res):
             raise ValueError(f"field_resolution must be two ints in [4, 512], got {res!r}")
+        if not isinstance(self.ball_walls, bool):
+            raise TypeError(f"ball_walls must be a bool, got {self.ball_walls!r}")
+        if "ball_in_box" in self.solver:
+            raise ValueError("solver.ball_in_box is set by the env; use ball_walls instead")
         if not isinstance(self.render_width, int) or self.render_width < 16:
             raise ValueError(f"render_width must be an int >= 16, got {self.render_width!r}")
         if not isinstance(self.solver, Mapping):

@@ -99,7 +99,7 @@ class BallLiftVectorEnv(BatchedEnv):
         envs = list(range(self.num_envs))
         self.sim.run(clipped, envs)
         obs = self.sim.observe()
-        terminated = obs["nonfinite"].copy()
+        terminated = obs["nonfinite"] | obs["ball_left_box"]
         truncated = (self.sim.steps >= self.config.max_episode_steps) & ~terminated
         self._needs_reset |= terminated | truncated
         self._last_reward = obs["reward"].copy()

@@ -212,15 +212,25 @@ class PDController:
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
+def _mpc(env: Any = None, task: Any = None, **kwargs: Any) -> Any:
+    """The sampling MPC (``pearl_fluid.envs.mpc``; its env needs planning envs)."""
+    from pearl_fluid.envs.mpc import MPCController
+
+    return MPCController(env=env, task=task, **kwargs)
+
+
 #: name -> factory(env=None, task=None, **kwargs) of a controller.
 CONTROLLERS: dict[str, Callable[..., Any]] = {
     "random": RandomController,
     "constant": ConstantController,
     "pd": PDController,
+    "mpc": _mpc,
 }
 
 
-def run_episode(controller: Any, env: Any, seed: int, max_steps: int | None = None) -> dict:
+def run_episode(
+    controller: Any, env: Any, seed: int, max_steps: int | None = None, render: bool = False
+) -> dict:
     """Play one episode with ``controller``.
 
     Args:
@@ -228,36 +238,50 @@ def run_episode(controller: Any, env: Any, seed: int, max_steps: int | None = No
         env: a Gymnasium env (BallLift: ``info["ball_height"]`` is traced).
         seed: reset seed.
         max_steps: stop after this many steps (None = until the episode ends).
+        render: record ``env.render()`` after the reset and after every step (``frames``).
 
     Returns:
-        dict with ``actions`` (T, 2), ``rewards`` (T,), ``heights`` (T + 1,) m (NaN when the
-        env has no ball), ``times`` (T + 1,) s, ``return``, ``target_height``, ``terminated``.
+        dict with ``actions`` (T, 2), ``rewards`` (T,), ``reward_velocity`` (T,) (the
+        velocity term, NaN for envs without it), ``heights`` (T + 1,) m (NaN when the env has
+        no ball), ``times`` (T + 1,) s, ``return``, ``target_height``, ``terminated``,
+        ``ball_left_box``, and with ``render`` ``frames`` (list of (H, W, 3) uint8).
     """
     if hasattr(controller, "reset"):
         controller.reset(seed)
     obs, info = env.reset(seed=seed)
+    frames = [env.render()] if render else []
     dt = float(getattr(getattr(env, "sim", None), "step_duration", 1.0))
     actions, rewards, heights = [], [], [float(info.get("ball_height", math.nan))]
-    terminated = False
+    reward_v: list[float] = []
+    terminated = left = False
     t = 0
     while max_steps is None or t < max_steps:
         a = controller.act(obs, info)
         obs, r, terminated, truncated, info = env.step(a)
         actions.append(np.asarray(a, dtype=np.float32))
         rewards.append(float(r))
+        reward_v.append(float(info.get("reward_velocity", math.nan)))
         heights.append(float(info.get("ball_height", math.nan)))
+        left = left or bool(info.get("ball_left_box", False))
+        if render:
+            frames.append(env.render())
         t += 1
         if terminated or truncated:
             break
-    return {
+    out = {
         "actions": np.array(actions, dtype=np.float32).reshape(-1, 2),
         "rewards": np.array(rewards),
+        "reward_velocity": np.array(reward_v),
         "heights": np.array(heights),
         "times": dt * np.arange(len(heights)),
         "return": float(np.sum(rewards)),
         "target_height": float(info.get("target_height", math.nan)),
         "terminated": bool(terminated),
+        "ball_left_box": bool(left),
     }
+    if render:
+        out["frames"] = frames
+    return out
 
 
 def run_vector_episodes(
@@ -284,10 +308,10 @@ def run_vector_episodes(
 
     Returns:
         One ``run_episode``-style dict per environment: ``actions`` (T, 2), ``rewards`` (T,),
-        ``heights`` (T + 1,) m, ``times`` (T + 1,) s, ``return``, ``target_height``,
-        ``terminated``, and for ``render_envs`` ``frames`` (list of (H, W, 3) uint8); an
-        environment that terminates early stops contributing (its arrays end there) while the
-        others go on.
+        ``reward_velocity`` (T,), ``heights`` (T + 1,) m, ``times`` (T + 1,) s, ``return``,
+        ``target_height``, ``terminated``, ``ball_left_box``, and for ``render_envs``
+        ``frames`` (list of (H, W, 3) uint8); an environment that terminates early stops
+        contributing (its arrays end there) while the others go on.
     """
     n = int(venv.num_envs)
     if len(controllers) != n:
@@ -309,8 +333,10 @@ def run_vector_episodes(
     heights = [[float(info.get("ball_height", math.nan))] for info in infos]
     actions: list[list[np.ndarray]] = [[] for _ in range(n)]
     rewards: list[list[float]] = [[] for _ in range(n)]
+    reward_v: list[list[float]] = [[] for _ in range(n)]
     done = np.zeros(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
+    left = np.zeros(n, dtype=bool)
     for _ in range(steps):
         batch = np.zeros((n, 2), dtype=np.float32)
         for i in np.flatnonzero(~done):
@@ -324,8 +350,10 @@ def run_vector_episodes(
         for i in np.flatnonzero(~done):
             actions[i].append(batch[i].copy())
             rewards[i].append(float(r[i]))
+            reward_v[i].append(float(infos[i].get("reward_velocity", math.nan)))
             heights[i].append(float(infos[i].get("ball_height", math.nan)))
             terminated[i] = bool(term[i])
+            left[i] |= bool(infos[i].get("ball_left_box", False))
             if int(i) in frames:
                 frames[int(i)].append(venv.render(int(i)))
         done |= np.asarray(term, dtype=bool) | np.asarray(trunc, dtype=bool)
@@ -333,11 +361,13 @@ def run_vector_episodes(
         {
             "actions": np.array(actions[i], dtype=np.float32).reshape(-1, 2),
             "rewards": np.array(rewards[i]),
+            "reward_velocity": np.array(reward_v[i]),
             "heights": np.array(heights[i]),
             "times": dt * np.arange(len(heights[i])),
             "return": float(np.sum(rewards[i])),
             "target_height": float(infos[i].get("target_height", math.nan)),
             "terminated": bool(terminated[i]),
+            "ball_left_box": bool(left[i]),
         }
         for i in range(n)
     ]

@@ -51,7 +51,10 @@ class SolverConfig:
         cfl: Courant number of the combined acoustic + velocity CFL limit (-).
         particles_per_cell: particles per cell along each axis when seeding and emitting.
         ball_in_box: the ball stays in the box on every side, open ones included (they are
-            walls for the ball, slip; open to the water only). BallLift: True.
+            walls for the ball, slip; open to the water only). False (default, the seed's
+            box): an open side lets the ball out as it lets the water out; the solver keeps
+            integrating it (outside the grid it feels gravity only) and ``ball_outside``
+            says which balls have left.
         tube_length: length of the kinematic nozzle in m.
         tube_wall: wall thickness of the nozzle in m (its width is outlet + 2 walls).
         jet_speed, outlet_width, turbulence_amplitude, turbulence_time_scale,
@@ -79,7 +82,7 @@ class SolverConfig:
     max_gravity: float = 30.0
     cfl: float = 0.5
     particles_per_cell: int = 2
-    ball_in_box: bool = True
+    ball_in_box: bool = False
     tube_length: float = 0.12
     tube_wall: float = 0.01
     jet_speed: float = 3.0

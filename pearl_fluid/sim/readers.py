@@ -110,6 +110,19 @@ class Readers:
         """``sample_velocity_grids(resolution)[env]``: (3, H, W) float32."""
         return self.sample_velocity_grids(resolution)[self._env(env)]
 
+    def ball_outside(self, pos: np.ndarray | None = None) -> np.ndarray:
+        """(E,) bool: the ball's centre is outside the box. Only an open side lets a ball out,
+        and only with ``ball_in_box=False`` (the seed's box); envs without a ball are False.
+
+        Args:
+            pos: (E, 2) ball centres in m from a fresh ``balls()`` (read again if None).
+        """
+        b = self.balls() if pos is None else {"pos": pos, "present": None}
+        p = np.asarray(b["pos"], dtype=np.float64)
+        present = b["present"] if b["present"] is not None else self.ball_on.to_numpy() == 1
+        out = (p[:, 0] < 0.0) | (p[:, 0] > self.width) | (p[:, 1] < 0.0) | (p[:, 1] > self.height)
+        return out & np.asarray(present, dtype=bool)
+
     def nonfinite(self) -> np.ndarray:
         """(E,) bool: the env is flagged (non-finite value or CFL violation) and frozen."""
         return self.flags.to_numpy() != 0

@@ -17,6 +17,10 @@ Batching: every field has a leading environment axis; all environments advance i
 kernel launches (one launch per substep); per-environment parameters are field entries, so
 ``set_params`` never recompiles.
 
+Snapshots (snapshot.py): ``get_state(env)`` / ``set_state(env, state)`` save and restore one
+environment exactly, and ``copy_env(src, dst)`` clones one into another inside the device, so
+a planner branches the real environment into the other envs of one batched solver.
+
 Determinism: the turbulence uses a counter-based hash of each environment's own seed, and the
 removal of particles is sorted, so with one CPU thread a run is bitwise reproducible and an
 environment gives the same result alone or in a batch. With several threads the atomic adds
@@ -33,6 +37,7 @@ import taichi as ti
 from .config import MATERIALS, SolverConfig, lame, validate_param
 from .emitter import axis
 from .readers import Readers
+from .snapshot import Snapshots
 from .stages import (
     N_PRM,
     P_BETA,
@@ -81,7 +86,7 @@ def ensure_taichi(arch: str = "auto", seed: int = 0) -> None:
 
 
 @ti.data_oriented
-class Solver(Stages, Readers):
+class Solver(Stages, Readers, Snapshots):
     """A batch of ``n_envs`` independent 2D fluid-rigid simulations.
 
     Args:
@@ -151,6 +156,19 @@ class Solver(Stages, Readers):
         self._params[e] = new
         self._encode(e)
         self._dirty = True
+
+    def reseed_turbulence(self, env: int, seed: int) -> None:
+        """Give env ``env`` a new turbulence stream from now on, keeping its present
+        fluctuation (the OU state): its future turbulence is a fresh draw, its past stays.
+        (``set_params(env, seed=...)`` restarts the stream from a calm outlet instead.)"""
+        e = self._env(env)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+        if not 0 <= int(seed) < 2**32:
+            raise ValueError(f"seed={seed} out of range; allowed [0, 2**32 - 1]")
+        self._seeds[e] = int(seed)
+        self.seed[e] = int(seed)
+        self.counter[e] = 0
 
     def get_params(self, env: int) -> dict[str, Any]:
         """The environment's parameters (a copy), including its turbulence ``seed``."""

@@ -115,7 +115,8 @@ def evaluate_adaptation(
     Returns:
         ``return_by_episode`` (K,), ``return_by_episode_std`` (K,), ``return_prior``,
         ``return_posterior``, ``returns`` (tasks, K), ``protocol``, ``num_exp_traj_eval``,
-        ``env_steps``, ``nonfinite``, ``frames`` (list, maybe empty).
+        ``env_steps``, ``nonfinite``, ``ball_exits`` (trajectories that ended with the ball
+        out of the box), ``frames`` (list, maybe empty).
     """
     saved_gen = agent.generator
     eval_gen = torch.Generator(device=agent.device)
@@ -152,6 +153,7 @@ def evaluate_adaptation(
         ),
         "env_steps": int(res.env_steps),
         "nonfinite": int(res.nonfinite),
+        "ball_exits": int(res.ball_exits),
         "frames": res.frames,
     }
 

@@ -259,6 +259,7 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
                 {
                     "eval_env_steps": c.eval_env_steps,
                     "nonfinite": c.nonfinite,
+                    "ball_exits": c.ball_exits,
                     **{f"time/{k}_s": v for k, v in timers.items()},
                     "time/iteration_s": total,
                     "time/total_s": c.wall_time_s,
@@ -349,6 +350,7 @@ def _finish(
         "eval_env_steps": c.eval_env_steps,
         "grad_steps": c.grad_steps,
         "nonfinite": c.nonfinite,
+        "ball_exits": c.ball_exits,
         "wall_time_s": c.wall_time_s,
         "run_dir": str(run_dir),
         "wandb_dir": str(logger.wandb_dir) if logger.wandb_dir else None,

@@ -42,6 +42,8 @@ class Trajectory:
             yet (before the auto-encoder is trained); ``obs`` is then (T, 0) until
             :meth:`encode` fills it.
         nonfinite: the simulation went non-finite during the episode.
+        ball_left_box: the episode ended because the ball left the box (BallLift's open
+            sides; ``info["ball_left_box"]``).
         frames: rendered RGB frames (T+1, H, W, 3) when rendering, else empty.
     """
 
@@ -54,6 +56,7 @@ class Trajectory:
     raw_obs: list[Any] | None = None
     raw_next_obs: list[Any] | None = None
     nonfinite: bool = False
+    ball_left_box: bool = False
     frames: list[np.ndarray] = field(default_factory=list)
 
     @property
@@ -153,6 +156,7 @@ def run_episodes(
     ]
     active = budget > 0
     nonfinite = np.zeros(n, dtype=bool)
+    left_box = np.zeros(n, dtype=bool)
     frames: list[np.ndarray] = []
     if render_env is not None and active[render_env]:
         frames.append(env.render(render_env))
@@ -179,6 +183,7 @@ def run_episodes(
             b["rewards"].append(rewards[i])
             b["terminals"].append(bool(terminated[i]))
             nonfinite[i] |= bool(infos[i].get("nonfinite", False))
+            left_box[i] |= bool(infos[i].get("ball_left_box", False))
         if render_env is not None and active[render_env]:
             frames.append(env.render(render_env))
         done = terminated | truncated | (t >= budget)
@@ -206,6 +211,7 @@ def run_episodes(
                 raw_obs=None if encode else [r[0] for r in b["raw"]],
                 raw_next_obs=None if encode else [r[1] for r in b["raw"]],
                 nonfinite=bool(nonfinite[i]),
+                ball_left_box=bool(left_box[i]),
                 frames=frames if i == render_env else [],
             )
         )
@@ -252,6 +258,7 @@ class AdaptationResult:
     Attributes:
         returns: (num_tasks, K) return of trajectory k on each task.
         nonfinite: number of trajectories whose simulation went non-finite.
+        ball_exits: number of trajectories that ended with the ball out of the box.
         env_steps: environment steps taken.
         frames: frames of the rendered trajectory (if any).
     """
@@ -259,6 +266,7 @@ class AdaptationResult:
     returns: np.ndarray
     nonfinite: int
     env_steps: int
+    ball_exits: int = 0
     frames: list[np.ndarray]
 
 
@@ -296,7 +304,7 @@ def adapt(
     use_z = agent.latent_dim > 0
     use_next = bool(agent.cfg.use_next_obs_in_context)
     returns = np.zeros((len(tasks), num_episodes), dtype=np.float64)
-    nonfinite = steps = 0
+    nonfinite = steps = exits = 0
     frames: list[np.ndarray] = []
     n = env.num_envs
     for start in range(0, len(tasks), n):
@@ -331,9 +339,12 @@ def adapt(
                 tr = trajs[i]
                 returns[start + i, k] = tr.ret
                 nonfinite += int(tr.nonfinite)
+                exits += int(tr.ball_left_box)
                 steps += len(tr)
                 rows = tr.context(use_next)
                 contexts[i] = rows if contexts[i] is None else np.concatenate([contexts[i], rows])
             if render is not None:
                 frames = trajs[0].frames
-    return AdaptationResult(returns=returns, nonfinite=nonfinite, env_steps=steps, frames=frames)
+    return AdaptationResult(
+        returns=returns, nonfinite=nonfinite, env_steps=steps, frames=frames, ball_exits=exits
+    )

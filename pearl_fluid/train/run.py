@@ -42,6 +42,7 @@ class Counters:
     eval_env_steps: int = 0  # environment steps spent on evaluation
     grad_steps: int = 0  # gradient steps of the agent
     nonfinite: int = 0  # trajectories whose simulation went non-finite
+    ball_exits: int = 0  # trajectories that ended with the ball out of the box (BallLift)
     initial_done: bool = False  # phase 0 finished
     wall_time_s: float = 0.0  # seconds of wall time over all sessions of this run
     run_id: str = ""  # wandb run id (kept across resumes)
@@ -162,6 +163,7 @@ class TrainingRun:
                     steps += len(tr)
                     returns.append(tr.ret)
                     self.counters.nonfinite += int(tr.nonfinite)
+                    self.counters.ball_exits += int(tr.ball_left_box)
                     if keep_fields:
                         kept.append((ids[i], tr))
                     else:
@@ -239,6 +241,7 @@ class TrainingRun:
         )
         self.counters.eval_env_steps += res["env_steps"]
         self.counters.nonfinite += res["nonfinite"]
+        self.counters.ball_exits += res["ball_exits"]
         return res
 
     # ------------------------------------------------------------------------- checkpoints
