@@ -320,12 +320,19 @@ class BallLiftSim:
         balls = self._last_read[0] if self._last_read else self.solver.balls()
         return float(balls["pos"][e, 1])
 
-    def frame(self, e: int, hud: Sequence[str]) -> np.ndarray:
-        """RGB frame uint8 (H, W, 3) of env ``e``."""
+    def frame(self, e: int, hud: Sequence[str], style: str = "water") -> np.ndarray:
+        """RGB frame uint8 (H, W, 3) of env ``e``, ``render_width`` pixels wide.
+
+        Args:
+            e: env index.
+            hud: text lines printed at the top left.
+            style: how the fluid is drawn: ``"water"``, ``"speed"`` or ``"particles"``
+                (``pearl_fluid.sim.render``).
+        """
         from pearl_fluid.sim import MATERIALS
         from pearl_fluid.sim.render import render_scene
 
-        s = self.solver
+        s, cfg = self.solver, self.solver_config
         balls, tubes = self._last_read or (s.balls(), s.tubes())
         ball = {"pos": balls["pos"][e], "radius": balls["radius"][e], "angle": balls["angle"][e]}
         tube = {k: tubes[k][e] for k in ("x", "angle", "length", "width")}
@@ -333,11 +340,15 @@ class BallLiftSim:
             self.domain,
             s.particles(e),
             ball=ball,
-            tube=tube,
+            tube={**tube, "wall": cfg.tube_wall},
             target_height=self.target[e],
             hud=hud,
             width_px=self.config.render_width,
             speed_scale=max(self.tasks[e]["jet_speed"], 1e-3),
             jelly_code=MATERIALS["jelly"],
             floor_height=self.ball_floor,
+            style=style,
+            particle_spacing=cfg.spacing,
+            # Open sides stay undrawn, so a viewer sees water and ball leave through them.
+            walls=[side for side, kind in cfg.boundary.items() if kind != "open"],
         )

@@ -86,7 +86,8 @@ class BallLiftConfig:
             open side ends the episode (``terminated``, ``info["ball_left_box"]``). True keeps
             the ball in on every side, as release 0.1.0 did; it is not the seed's box, and a
             tilted jet can then pin the ball against a side wall.
-        render_width: width of ``render()`` frames in pixels.
+        render_width: width of ``render()`` frames (and of the play window) in pixels; 512
+            is a size a person watches, the height follows the box's aspect ratio.
         solver: overrides of the solver's ``SolverConfig`` (e.g. ``n_grid``, ``max_particles``,
             ``arch``); ``n_envs`` is set by the env.
     """
@@ -107,7 +108,7 @@ class BallLiftConfig:
     ball_start_gap: float = 0.05
     ball_floor: float | None = None
     ball_walls: bool = False
-    render_width: int = 256
+    render_width: int = 512
     solver: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
