@@ -216,7 +216,20 @@ class Solver(Stages, Readers, Snapshots):
         material: str = "water",
         velocity: Iterable[float] = (0.0, 0.0),
     ) -> int:
-        """Fill the rectangle [lo, hi] (m) with particles on a lattice of spacing dx/ppc.
+        """Fill the rectangle [lo, hi] (m) with water or jelly at rest density.
+
+        The rectangle of sides L_x, L_y is divided into n_x x n_y equal cells,
+        n = max(1, round(L / s)) with s = dx / particles_per_cell the particle spacing, and
+        one particle sits at the centre of each cell. Each particle carries the cell's area
+        (L_x / n_x)(L_y / n_y) as its rest area and density times that as its mass, so the
+        block covers exactly [lo, hi] and its mass is exactly density * L_x * L_y (to float32
+        rounding) at any size, a block thinner than one spacing included. A fixed particle
+        mass density * s^2 cannot do that: the count per side is an integer, so the mass
+        would be off by up to s / (2 L) per side (3 % for a 0.1 m square at s = 3.9 mm), and
+        a block smaller than s^2 would weigh a whole particle. A cell side is within a factor
+        1 +- 1 / (2 n) of s (n >= 2); a side shorter than 1.5 s holds one particle of that
+        side's length, so only such thin blocks carry particles much lighter or heavier than
+        the emitter's (the nominal ``p_mass = density * s^2``).
 
         Args:
             lo: lower-left corner (x, y) in m, inside the domain.
@@ -243,10 +256,12 @@ class Solver(Stages, Readers, Snapshots):
                     f"domain {(self.width, self.height)} m on each axis"
                 )
         s = self.spacing
-        nxp = max(1, round((hi_[0] - lo_[0]) / s))
-        nyp = max(1, round((hi_[1] - lo_[1]) / s))
-        gx = lo_[0] + (np.arange(nxp) + 0.5) * (hi_[0] - lo_[0]) / nxp
-        gy = lo_[1] + (np.arange(nyp) + 0.5) * (hi_[1] - lo_[1]) / nyp
+        size = hi_ - lo_  # sides L_x, L_y, m
+        nxp = max(1, round(size[0] / s))
+        nyp = max(1, round(size[1] / s))
+        hx, hy = size[0] / nxp, size[1] / nyp  # cell of one particle, m
+        gx = lo_[0] + (np.arange(nxp) + 0.5) * hx
+        gy = lo_[1] + (np.arange(nyp) + 0.5) * hy
         xs = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(-1, 2).astype(np.float32)
         n_new = xs.shape[0]
         free = self.P - int(self.n_part[e])
@@ -258,7 +273,9 @@ class Solver(Stages, Readers, Snapshots):
         vs = np.broadcast_to(vel.astype(np.float32), xs.shape).copy()
         buf = ti.ndarray(ti.f32, shape=(n_new, 4))
         buf.from_numpy(np.concatenate([xs, vs], 1))
+        i0 = int(self.n_part[e])
         self._k_append(e, buf, MATERIALS[material], n_new)
+        self._k_set_rest_area(e, i0, n_new, hx * hy)
         return n_new
 
     def add_ball(

@@ -77,8 +77,14 @@ class Stages:
         self.inv_dx = 1.0 / self.dx
         self.dt = float(cfg.dt)
         self.spacing = float(cfg.spacing)
-        self.p_vol = self.spacing**2  # particle area at rest, m^2 (per unit depth)
-        self.p_mass = cfg.density * self.p_vol  # particle mass, kg/m
+        self.rho0 = float(cfg.density)  # rest density of water and jelly, kg/m^3
+        # The nominal particle: one site of the square lattice of spacing s (an emitted
+        # particle). A particle's own rest area is `vol[e, i]` and its mass rho0 * vol: a
+        # fluid rectangle fits its lattice to the rectangle's sides (solver.add_fluid_rect), so
+        # its sites are (L_x / n_x) x (L_y / n_y), not s^2, and a fixed mass rho0 s^2 would make
+        # the block up to s / L heavier or lighter per side (+3.1 % for 0.1 m at s = 3.9 mm).
+        self.p_vol = self.spacing**2  # nominal particle area at rest, m^2 (per unit depth)
+        self.p_mass = cfg.density * self.p_vol  # nominal particle mass, kg/m
         self.bc = cfg.boundary_codes()  # (left, right, bottom, top)
         self.max_speed = float(cfg.max_speed)
         self.tube_len = float(cfg.tube_length)
@@ -97,6 +103,7 @@ class Stages:
         self.C = ti.Matrix.field(2, 2, f32, (E, P))  # APIC affine velocity matrix, 1/s
         self.F = ti.Matrix.field(2, 2, f32, (E, P))  # deformation gradient (jelly), -
         self.J = ti.field(f32, (E, P))  # volume ratio, -
+        self.vol = ti.field(f32, (E, P))  # rest area, m^2 (mass rho0 * vol, kg/m)
         self.mat = ti.field(i32, (E, P))  # material code
         self.n_part = ti.field(i32, E)  # active particles per env
         self.n_max = ti.field(i32, ())  # max of n_part over live envs (particle loop bound)
@@ -143,6 +150,7 @@ class Stages:
         self.emit_vel = ti.Vector.field(2, f32, E)  # outlet velocity of the nozzle, m/s
         self.emit_travel = ti.field(f32, E)  # jet advance since the last row, m
         self.ou = ti.Vector.field(2, f32, E)  # turbulence state (speed, direction), -
+        self.vol.fill(self.p_vol)  # every slot starts as a nominal particle
 
     # ------------------------------------------------------------------ helpers
     @ti.func
@@ -255,6 +263,7 @@ class Stages:
         perp = vec2(d.y, -d.x)
         vel = self.emit_vel[e] + speed * d
         n_row = ti.max(1, ti.cast(ti.round(self.prm[e, P_OUTLET] / s), ti.i32))
+        area = s * s  # rest area of an emitted particle, m^2
         mat = ti.cast(self.prm[e, P_EMIT_MAT], ti.i32)
         travel = self.emit_travel[e] + speed * dt
         n = self.n_part[e]
@@ -270,12 +279,19 @@ class Stages:
                         self.C[e, n] = ti.Matrix.zero(ti.f32, 2, 2)
                         self.F[e, n] = ti.Matrix.identity(ti.f32, 2)
                         self.J[e, n] = 1.0
+                        self.vol[e, n] = area
                         self.mat[e, n] = mat
                         n += 1
                     else:
                         self.dropped[e] += 1
         self.n_part[e] = n
         self.emit_travel[e] = travel
+
+    @ti.kernel
+    def _k_set_rest_area(self, e: ti.i32, i0: ti.i32, n: ti.i32, area: ti.f32):
+        """Rest area (m^2) of the particles i0 .. i0 + n - 1 of env e (scene building)."""
+        for k in range(n):
+            self.vol[e, i0 + k] = area
 
     # ------------------------------------------------------------------ 2-3. P2G
     @ti.func
@@ -299,14 +315,16 @@ class Stages:
             stress = water_stress(self.J[e, i], Cp, self.prm[e, P_BULK], self.prm[e, P_VISC])
         else:
             stress = jelly_stress(self.F[e, i], self.prm[e, P_JMU], self.prm[e, P_JLAM])
-        affine = (-self.dt * self.p_vol * 4.0 * self.inv_dx**2) * stress + self.p_mass * Cp
-        mom = self.p_mass * vp
+        vol = self.vol[e, i]
+        mass = self.rho0 * vol
+        affine = (-self.dt * vol * 4.0 * self.inv_dx**2) * stress + mass * Cp
+        mom = mass * vp
         for off in ti.static(ti.grouped(ti.ndrange(3, 3))):
             dpos = (ti.cast(off, ti.f32) - fx) * self.dx
             weight = w[off[0]][0] * w[off[1]][1]
             I = gb + off
             self.grid_v[e, I[0], I[1]] += weight * (mom + affine @ dpos)
-            self.grid_m[e, I[0], I[1]] += weight * self.p_mass
+            self.grid_m[e, I[0], I[1]] += weight * mass
 
     # ------------------------------------------------------------------ 4-6. grid
     @ti.func
@@ -496,6 +514,7 @@ class Stages:
         self.C[e, dst] = self.C[e, src]
         self.F[e, dst] = self.F[e, src]
         self.J[e, dst] = self.J[e, src]
+        self.vol[e, dst] = self.vol[e, src]
         self.mat[e, dst] = self.mat[e, src]
 
     @ti.func

@@ -1,7 +1,7 @@
 """Conservation: mass is exact in a closed box; fluid + ball momentum is conserved in a collision.
 
-Mass: particles never appear or vanish in a box with walls on every side, so the mass (count
-times the particle mass) is exact, and no particle leaves the box.
+Mass: particles never appear or vanish in a box with walls on every side, so the mass (the sum
+of the particles' masses, density times rest area) is exact, and no particle leaves the box.
 
 Momentum: in zero gravity, far from the walls, a water block hits a free ball. The implicit
 grid coupling (rigid.py) gives the ball exactly the momentum the fluid loses, and APIC
@@ -23,10 +23,15 @@ def box(taichi_cpu):
     return Solver(SolverConfig(n_envs=3, boundary=BOX, max_particles=3000, domain=(1.0, 1.0)))
 
 
+def particle_masses(s: Solver, e: int) -> np.ndarray:
+    """(N,) masses of env e's active particles, kg/m (a fluid rect's lattice sets each one)."""
+    return s.rho0 * s.vol.to_numpy()[e, : int(s.n_part[e])].astype(np.float64)
+
+
 def total_momentum(s: Solver, e: int) -> np.ndarray:
     p = s.particles(e)
     b = s.balls()
-    fluid = s.p_mass * p["v"].astype(np.float64).sum(axis=0)
+    fluid = (particle_masses(s, e)[:, None] * p["v"].astype(np.float64)).sum(axis=0)
     return fluid + b["mass"][e] * b["vel"][e] * (1.0 if b["present"][e] else 0.0)
 
 
@@ -36,11 +41,13 @@ def test_mass_is_exact_in_closed_box(box):
     n0 = s.add_fluid_rect((0.05, 0.05), (0.35, 0.5), env=0)
     n1 = s.add_fluid_rect((0.4, 0.3), (0.7, 0.6), env=1, material="jelly", velocity=(2.0, -1.0))
     s.add_ball((0.8, 0.8), 0.06, 2000.0, env=1)
-    mass0 = np.array([n0, n1, 0]) * s.p_mass
+    mass0 = [particle_masses(s, e).sum() for e in range(3)]
     for _ in range(5):
         s.run(0.05, envs=[0, 1])
-        counts = s.particle_counts()
-        np.testing.assert_array_equal(counts * s.p_mass, mass0)
+        np.testing.assert_array_equal(s.particle_counts(), [n0, n1, 0])
+        np.testing.assert_allclose(
+            [particle_masses(s, e).sum() for e in range(3)], mass0, rtol=1e-12
+        )
         for e in (0, 1):
             x = s.particles(e)["x"]
             assert (x >= 0).all() and (x[:, 0] <= 1.0).all() and (x[:, 1] <= 1.0).all()
