@@ -11,9 +11,11 @@ Controls (``action_from_input`` maps them; both keys of a pair cancel out):
 | ``Escape`` or closing the window | | end the episode early |
 
 ``play(env, out_dir)`` runs one episode at ``fps`` control steps per second (at most; a slow
-simulation runs slower), then writes ``out_dir/episode.npz`` (actions (T, 2), rewards (T,),
-heights (T + 1,) m, times (T + 1,) s, the reset seed, the target height and the task as JSON)
-and ``out_dir/episode_height.png`` (ball height vs time with the target line).
+simulation runs slower) in a window the size of the env's frames (``render_width``, 512 px for
+BallLift) or ``window_width`` pixels wide, then writes ``out_dir/episode.npz`` (actions
+(T, 2), rewards (T,), heights (T + 1,) m, times (T + 1,) s, the reset seed, the target height
+and the task as JSON) and ``out_dir/episode_height.png`` (ball height vs time with the target
+line).
 ``replay_to_video(npz, env, video)`` re-runs the saved actions from the same seed and task
 and writes the frames to an MP4 (the replay matches the original to rounding level; with
 several CPU threads the chaotic jet lets such differences grow over long episodes).
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -76,8 +79,19 @@ class InputState:
         return action_from_input(self.pressed)
 
 
-def to_gui_image(frame: np.ndarray) -> np.ndarray:
-    """An (H, W, 3) frame (row 0 at the top) as Taichi GUI's (W, H, 3), y up."""
+def to_gui_image(frame: np.ndarray, width: int | None = None) -> np.ndarray:
+    """An (H, W, 3) frame (row 0 at the top) as Taichi GUI's (W, H, 3), y up.
+
+    Args:
+        frame: RGB uint8 (H, W, 3).
+        width: window width in pixels (nearest-neighbour resize, aspect kept), or None for
+            the frame's own size.
+    """
+    if width is not None and width != frame.shape[1]:
+        height = max(1, round(frame.shape[0] * width / frame.shape[1]))
+        rows = (np.arange(height) * frame.shape[0]) // height
+        cols = (np.arange(width) * frame.shape[1]) // width
+        frame = frame[rows[:, None], cols[None, :]]
     return np.ascontiguousarray(np.flipud(frame).transpose(1, 0, 2))
 
 
@@ -115,6 +129,7 @@ def play(
     fps: float = 25,
     seed: int = 0,
     title: str = "pearl-fluid play",
+    window_width: int | None = None,
 ) -> dict[str, Any]:
     """Let a person control ``env`` in a Taichi GUI window for one episode and save it.
 
@@ -125,9 +140,12 @@ def play(
         fps: control steps (and frames) per second, at most.
         seed: reset seed (saved, so the episode can be replayed).
         title: window title.
+        window_width: window width in pixels, >= 16 (the frames are resized to it); None =
+            the frames' own width (BallLift: ``render_width``).
 
     Returns:
-        ``{"episode_npz", "trace_png", "steps", "return", "quit_early"}``.
+        ``{"episode_npz", "trace_png", "steps", "return", "quit_early", "steps_per_second"}``
+        (the last is the achieved rate of control steps, rendering included).
     """
     import taichi as ti
 
@@ -135,10 +153,14 @@ def play(
         raise ValueError(f"max_steps must be an int >= 1 or None, got {max_steps!r}")
     if not (isinstance(fps, int | float) and fps > 0):
         raise ValueError(f"fps must be > 0, got {fps!r}")
+    if window_width is not None and (
+        isinstance(window_width, bool) or not isinstance(window_width, int) or window_width < 16
+    ):
+        raise ValueError(f"window_width must be an int >= 16 or None, got {window_width!r}")
     out_dir = Path(out_dir)
     _, info = env.reset(seed=seed)
-    frame = env.render()
-    gui = ti.GUI(title, res=(frame.shape[1], frame.shape[0]))
+    image = to_gui_image(env.render(), window_width)
+    gui = ti.GUI(title, res=image.shape[:2])
     gui.fps_limit = fps
     print(
         f"{title}: A/Left and D/Right accelerate the tube, left/right mouse button rotate it "
@@ -151,8 +173,9 @@ def play(
     heights = [float(info.get("ball_height", math.nan))]
     target = float(info.get("target_height", math.nan))
     try:
-        gui.set_image(to_gui_image(frame))
+        gui.set_image(image)
         gui.show()
+        start = time.perf_counter()
         while gui.running and not state.quit:
             for event in gui.get_events(ti.GUI.PRESS, ti.GUI.RELEASE):
                 state.handle("press" if event.type == ti.GUI.PRESS else "release", event.key)
@@ -163,11 +186,12 @@ def play(
             actions.append(a)
             rewards.append(float(r))
             heights.append(float(info.get("ball_height", math.nan)))
-            gui.set_image(to_gui_image(env.render()))
+            gui.set_image(to_gui_image(env.render(), window_width))
             gui.show()
             if terminated or truncated or (max_steps is not None and len(actions) >= max_steps):
                 break
         quit_early = bool(state.quit or not gui.running)
+        elapsed = time.perf_counter() - start
     finally:
         gui.close()
     episode = {
@@ -183,6 +207,7 @@ def play(
         "steps": len(actions),
         "return": float(np.sum(rewards)),
         "quit_early": quit_early,
+        "steps_per_second": len(actions) / elapsed if elapsed > 0 else math.nan,
     }
 
 

@@ -72,8 +72,11 @@ SMOOTHING = 1.0
 # Normalised density (1 = resting water) over which the body fades in: its soft edge. A lone
 # particle peaks at 1 / (2 pi SMOOTHING^2) = 0.16, inside it: a faint droplet.
 EDGE = (0.08, 0.26)
+# Normalised density from which the body has its deep colour: a jet stretched to half its rest
+# density still reads as one body of water, not as bands of rim colour.
+FULL = 0.6
 # Brightness swing of the light from the top left on the fluid's slopes.
-LIGHT = 0.35
+LIGHT = 0.25
 
 # 3x5 bitmap font: 5 rows of 3 bits per glyph (lower case is drawn as upper case).
 _FONT_ROWS = {
@@ -185,7 +188,7 @@ def _fluid_lut(style: str, jelly: bool, background: tuple[int, ...]) -> np.ndarr
     if style == "speed":
         body = _speed_rgb(v, 1.0, j)
     else:
-        depth = _smoothstep(EDGE[1], 1.0, r)[..., None]
+        depth = _smoothstep(EDGE[1], FULL, r)[..., None]
         edge, core = np.asarray(WATER_EDGE, float), np.asarray(WATER_CORE, float)
         body = edge + (core - edge) * depth
         jelly_body = (

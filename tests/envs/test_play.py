@@ -1,4 +1,5 @@
-"""Human play: key/mouse mapping, and the real Taichi GUI window under Xvfb + xdotool."""
+"""Human play: key/mouse mapping, window size, BallLift frames, and the real Taichi GUI window
+under Xvfb + xdotool."""
 
 from __future__ import annotations
 
@@ -12,7 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pearl_fluid.envs.play import InputState, action_from_input, replay_to_video, to_gui_image
+from pearl_fluid.envs.play import (
+    InputState,
+    action_from_input,
+    play,
+    replay_to_video,
+    to_gui_image,
+)
 from tests.envs.shared import single_env
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -61,6 +68,44 @@ def test_gui_image_orientation() -> None:
     assert img[5, 3, 0] == 255  # x = right edge, y = top (y up)
 
 
+def test_gui_image_resizes_to_the_window_width() -> None:
+    frame = np.zeros((4, 6, 3), dtype=np.uint8)
+    frame[0, 5] = 255  # top-right pixel
+    img = to_gui_image(frame, width=12)
+    assert img.shape == (12, 8, 3)  # aspect kept
+    assert (img[10:, 6:, 0] == 255).all() and img[:10, :, 0].sum() == 0  # still top right
+    assert to_gui_image(frame, width=6).shape == (6, 4, 3)
+
+
+@pytest.mark.parametrize("width", [8, 300.0, True])
+def test_play_rejects_a_bad_window_width_before_opening_a_window(tmp_path, width) -> None:
+    with pytest.raises(ValueError, match="window_width"):
+        play(object(), tmp_path, window_width=width)
+
+
+def test_ball_lift_frames_follow_render_width_and_style(taichi_cpu) -> None:
+    """The default frame is 512 px; ``render_width`` sets the size of frames and window."""
+    from pearl_fluid.sim.render import BACKGROUND
+
+    env = single_env()
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(2))
+    assert env.sim.config.render_width == 512 and env.render().shape == (512, 512, 3)
+    try:
+        env.sim.config.render_width = 320  # read by every frame; nothing is recompiled
+        frames = {s: env.sim.frame(0, ["T"], style=s) for s in ("water", "speed", "particles")}
+    finally:
+        env.sim.config.render_width = 512
+    assert {f.shape for f in frames.values()} == {(320, 320, 3)}
+    assert to_gui_image(frames["water"]).shape == (320, 320, 3)
+    fluid = {s: (f != np.asarray(BACKGROUND, np.uint8)).any(-1).sum() for s, f in frames.items()}
+    assert fluid["water"] > 1.5 * fluid["particles"]  # a body, not dots
+    assert not np.array_equal(frames["water"], frames["speed"])
+    with pytest.raises(ValueError, match="style"):
+        env.sim.frame(0, [], style="smoke")
+
+
 def _free_display() -> int:
     for n in range(90, 140):
         if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists():
@@ -73,6 +118,20 @@ def _xdotool(display: str, *args: str) -> None:
     subprocess.run(["xdotool", *args], env=env, check=True, capture_output=True, timeout=30)
 
 
+# The window process: BallLift's default task in a 400-step episode, one Taichi thread. The
+# ball gets side walls (``ball_walls``): in the seed's open box it may leave through a side
+# within a second or two, which would end the episode before all the inputs are sent.
+WINDOW_SCRIPT = """
+import sys
+import taichi as ti
+ti.init(arch=ti.cpu, cpu_max_num_threads=1, log_level=ti.WARN)
+from pearl_fluid.envs.ball_lift import BallLift
+from pearl_fluid.envs.play import play
+env = BallLift(config={"ball_walls": True, "max_episode_steps": 400})
+print(play(env, sys.argv[1], max_steps=400, fps=25, title=sys.argv[2]), flush=True)
+"""
+
+
 @pytest.mark.skipif(
     shutil.which("Xvfb") is None or shutil.which("xdotool") is None,
     reason="Xvfb and xdotool are not installed (apt-get install -y xvfb xdotool)",
@@ -83,13 +142,14 @@ def test_play_window_under_xvfb(tmp_path: Path, taichi_cpu) -> None:
     n = _free_display()
     display = f":{n}"
     xvfb = subprocess.Popen(
-        ["Xvfb", display, "-screen", "0", "640x480x24", "-nolisten", "tcp"],
+        # Larger than the 512 x 512 window (BallLift's default render_width).
+        ["Xvfb", display, "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     out_dir = tmp_path / "play"
     title = f"pfplay{os.getpid()}"
-    play = None
+    window = None
     try:
         for _ in range(100):
             if Path(f"/tmp/.X11-unix/X{n}").exists():
@@ -98,9 +158,8 @@ def test_play_window_under_xvfb(tmp_path: Path, taichi_cpu) -> None:
         # TI_OFFLINE_CACHE=0: the window process compiles its own kernels instead of racing
         # this test process for the shared on-disk kernel cache.
         env = {**os.environ, "DISPLAY": display, "PYTHONPATH": str(ROOT), "TI_OFFLINE_CACHE": "0"}
-        play = subprocess.Popen(
-            [sys.executable, "-m", "pearl_fluid.commands", "play", "--out-dir", str(out_dir),
-             "--max-steps", "400", "--fps", "25", "--title", title],
+        window = subprocess.Popen(
+            [sys.executable, "-c", WINDOW_SCRIPT, str(out_dir), title],
             env=env,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -135,11 +194,11 @@ def test_play_window_under_xvfb(tmp_path: Path, taichi_cpu) -> None:
             capture_output=True,
             timeout=30,
         )
-        log, _ = play.communicate(timeout=120)
-        assert play.returncode == 0, log
+        log, _ = window.communicate(timeout=120)
+        assert window.returncode == 0, log
     finally:
-        if play is not None and play.poll() is None:
-            play.kill()
+        if window is not None and window.poll() is None:
+            window.kill()
         xvfb.terminate()
         xvfb.wait(timeout=10)
     data = np.load(out_dir / "episode.npz")
@@ -149,7 +208,8 @@ def test_play_window_under_xvfb(tmp_path: Path, taichi_cpu) -> None:
     assert (out_dir / "episode_height.png").stat().st_size > 1000
     assert len(data["heights"]) == len(actions) + 1 and data["heights"][0] > 0.8
 
-    # Replay the first steps in this process (same task and seed from the file).
+    # Replay the first steps in this process (same task and seed from the file); in these six
+    # steps the ball is far from the sides, so its side walls make no difference.
     env = single_env()
     out = replay_to_video(out_dir / "episode.npz", env, tmp_path / "replay.mp4")
     assert Path(out["video"]).stat().st_size > 0 and out["steps"] == env.max_episode_steps

@@ -1,0 +1,168 @@
+"""Benchmark: how fast BallLift plays and renders at the training and the display resolution.
+
+For the training solver (``n_grid`` 48, the CPU default) and the ``display`` preset
+(``conf/experiment/display.yaml``: its ``sim.solver`` and ``task.params.render_width``), one
+BallLift env on ball_lift train task 0 is reset, advanced ``--warmup`` control steps with the
+PD controller (the jet and the particle count reach their steady state; this also compiles
+the kernels), then timed over ``--steps`` steps of the play loop: ``env.step``, ``env.render``
+and the conversion to the GUI's image, as ``pearl_fluid.envs.play.play`` runs them (without
+the window itself, whose ``show`` costs well under a ms).
+
+Printed per row: particles in the box, env steps per second of ``step`` alone, ms per frame of
+``render`` in each fluid style, and the play loop's rate (steps per second with the default
+``water`` frame every step: what a person at the window sees). A second table times
+``render_scene`` alone on the last state of each solver at several frame widths.
+
+Run on ONE Taichi thread and one BLAS thread by default (``--threads``), as on the shared
+2-core machine; absolute numbers depend on the machine and its load (compare rows of one run).
+
+Usage:
+    python experiments/bench_display.py               # about 40 s
+    python experiments/bench_display.py --threads 0   # all cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+STYLES = ("water", "speed", "particles")
+
+
+def display_preset() -> dict:
+    """The ``display`` preset's solver overrides and frame width, from its YAML file."""
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(ROOT / "conf" / "experiment" / "display.yaml")
+    return {
+        "solver": OmegaConf.to_container(cfg.sim.solver),
+        "render_width": int(cfg.task.params.render_width),
+    }
+
+
+def time_play_loop(env, controller, warmup: int, steps: int) -> dict:
+    """Warm ``env`` up, then time ``steps`` play-loop steps; returns the row's numbers."""
+    import numpy as np
+
+    from pearl_fluid.envs.ball_lift import hud_lines
+    from pearl_fluid.envs.play import to_gui_image
+
+    obs, info = env.reset(seed=0)
+    for _ in range(warmup):
+        obs, _, term, trunc, info = env.step(controller.act(obs, info))
+        if term or trunc:
+            obs, info = env.reset()
+    t_step, t_render = [], {s: [] for s in STYLES}
+    t_gui, particles = [], []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        obs, reward, term, trunc, info = env.step(controller.act(obs, info))
+        t_step.append(time.perf_counter() - t0)
+        hud = hud_lines(env.sim, 0, float(reward))
+        for style in STYLES:
+            t0 = time.perf_counter()
+            frame = env.sim.frame(0, hud, style=style)
+            t_render[style].append(time.perf_counter() - t0)
+            if style == "water":
+                t0 = time.perf_counter()
+                to_gui_image(frame)
+                t_gui.append(time.perf_counter() - t0)
+        particles.append(len(env.sim.solver.particles(0)["x"]))
+        if term or trunc:
+            obs, info = env.reset()
+    step_s = float(np.mean(t_step))
+    loop_s = step_s + float(np.mean(t_render["water"])) + float(np.mean(t_gui))
+    return {
+        "particles": int(np.mean(particles)),
+        "steps_per_s": 1.0 / step_s,
+        "render_ms": {s: 1e3 * float(np.median(t)) for s, t in t_render.items()},
+        "loop_steps_per_s": 1.0 / loop_s,
+        "frame_shape": frame.shape,
+    }
+
+
+def time_widths(env, widths, repeats: int) -> dict:
+    """Median ms of ``render_scene`` per (style, width) on ``env``'s current state."""
+    import numpy as np
+
+    sim = env.sim
+    out = {}
+    for width in widths:
+        sim.config.render_width = width  # read by frame() only; no recompilation
+        for style in STYLES:
+            ts = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                sim.frame(0, [], style=style)
+                ts.append(time.perf_counter() - t0)
+            out[(style, width)] = 1e3 * float(np.median(ts))
+    return out
+
+
+def main(argv=None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--threads", type=int, default=1, help="Taichi and BLAS threads, 0 = all")
+    parser.add_argument("--warmup", type=int, default=25, help="PD steps before timing")
+    parser.add_argument("--steps", type=int, default=15, help="timed play-loop steps per row")
+    parser.add_argument("--widths", type=int, nargs="+", default=[256, 512, 768])
+    parser.add_argument("--repeats", type=int, default=9, help="renders per width and style")
+    args = parser.parse_args(argv)
+    if args.threads:
+        # Before NumPy is imported: OpenBLAS reads it once, at load time.
+        os.environ["OPENBLAS_NUM_THREADS"] = os.environ["OMP_NUM_THREADS"] = str(args.threads)
+
+    import taichi as ti
+
+    from pearl_fluid.envs.controllers import PDController
+    from pearl_fluid.tasks import make_task_family
+
+    kwargs = {"cpu_max_num_threads": args.threads} if args.threads else {}
+    ti.init(arch=ti.cpu, default_fp=ti.f32, random_seed=0, log_level=ti.WARN, **kwargs)
+    display = display_preset()
+    setups = [("training", {"solver": {}, "render_width": 512}), ("display", display)]
+    rows, widths = [], {}
+    start = time.perf_counter()
+    for name, setup in setups:
+        family = make_task_family(
+            {"name": "ball_lift", "solver": setup["solver"], "render_width": setup["render_width"]}
+        )
+        env = family.make_env(family.sample(1, "train", 0)[0])
+        n_grid = env.sim.solver_config.n_grid
+        timed = time_play_loop(env, PDController(env), args.warmup, args.steps)
+        rows.append({"preset": name, "n_grid": n_grid, **timed})
+        widths[(name, n_grid)] = time_widths(env, args.widths, args.repeats)
+        env.close()
+
+    threads, wall = args.threads or "all", time.perf_counter() - start
+    print(f"BallLift play loop (cpu, {threads} thread(s), train task 0, PD controller, "
+          f"{args.warmup} warm-up + {args.steps} timed steps; {wall:.0f} s)")  # fmt: skip
+    head = (f"{'preset':9s} {'n_grid':>6s} {'frame':>9s} {'particles':>9s} {'steps/s':>8s} "
+            f"{'water ms':>8s} {'speed ms':>8s} {'dots ms':>8s} {'play steps/s':>12s}")  # fmt: skip
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        h, w = r["frame_shape"][:2]
+        ms = r["render_ms"]
+        print(f"{r['preset']:9s} {r['n_grid']:6d} {f'{w}x{h}':>9s} {r['particles']:9d} "
+              f"{r['steps_per_s']:8.1f} {ms['water']:8.1f} {ms['speed']:8.1f} "
+              f"{ms['particles']:8.1f} {r['loop_steps_per_s']:12.1f}")  # fmt: skip
+    print()
+    print("render_scene ms per frame (median) by frame width, on each solver's last state")
+    head = f"{'preset':9s} {'n_grid':>6s} {'style':9s} " + " ".join(f"{w:>7d}" for w in args.widths)
+    print(head)
+    print("-" * len(head))
+    for (name, n_grid), table in widths.items():
+        for style in STYLES:
+            cells = " ".join(f"{table[(style, w)]:7.1f}" for w in args.widths)
+            print(f"{name:9s} {n_grid:6d} {style:9s} {cells}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
