@@ -14,7 +14,9 @@ Printed per row: particles in the box, env steps per second of ``step`` alone, m
 ``render_scene`` alone on the last state of each solver at several frame widths.
 
 Run on ONE Taichi thread and one BLAS thread by default (``--threads``), as on the shared
-2-core machine; absolute numbers depend on the machine and its load (compare rows of one run).
+2-core machine. Every number is given twice, from the wall clock and from this process's CPU
+time: where other jobs share the cores the first is stretched, the second is about what a quiet
+machine's wall clock would read. Compare rows of one run.
 
 Usage:
     python experiments/bench_display.py               # about 40 s
@@ -33,6 +35,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 STYLES = ("water", "speed", "particles")
+
+
+def clock():
+    """(wall, process CPU) seconds as an array: on the shared machine other jobs stretch the
+    wall time, the CPU time of this one-thread process is what a quiet machine would take."""
+    import numpy as np
+
+    return np.array([time.perf_counter(), time.process_time()])
 
 
 def display_preset() -> dict:
@@ -61,34 +71,35 @@ def time_play_loop(env, controller, warmup: int, steps: int) -> dict:
     t_step, t_render = [], {s: [] for s in STYLES}
     t_gui, particles = [], []
     for _ in range(steps):
-        t0 = time.perf_counter()
+        t0 = clock()
         obs, reward, term, trunc, info = env.step(controller.act(obs, info))
-        t_step.append(time.perf_counter() - t0)
+        t_step.append(clock() - t0)
         hud = hud_lines(env.sim, 0, float(reward))
         for style in STYLES:
-            t0 = time.perf_counter()
+            t0 = clock()
             frame = env.sim.frame(0, hud, style=style)
-            t_render[style].append(time.perf_counter() - t0)
+            t_render[style].append(clock() - t0)
             if style == "water":
-                t0 = time.perf_counter()
+                t0 = clock()
                 to_gui_image(frame)
-                t_gui.append(time.perf_counter() - t0)
+                t_gui.append(clock() - t0)
         particles.append(len(env.sim.solver.particles(0)["x"]))
         if term or trunc:
             obs, info = env.reset()
-    step_s = float(np.mean(t_step))
-    loop_s = step_s + float(np.mean(t_render["water"])) + float(np.mean(t_gui))
+    # (wall, cpu) -> per-step means and per-frame medians of each clock.
+    step = np.mean(t_step, axis=0)
+    loop = step + np.mean(t_render["water"], axis=0) + np.mean(t_gui, axis=0)
     return {
         "particles": int(np.mean(particles)),
-        "steps_per_s": 1.0 / step_s,
-        "render_ms": {s: 1e3 * float(np.median(t)) for s, t in t_render.items()},
-        "loop_steps_per_s": 1.0 / loop_s,
+        "steps_per_s": 1.0 / step,
+        "render_ms": {s: 1e3 * np.median(t, axis=0) for s, t in t_render.items()},
+        "loop_steps_per_s": 1.0 / loop,
         "frame_shape": frame.shape,
     }
 
 
 def time_widths(env, widths, repeats: int) -> dict:
-    """Median ms of ``render_scene`` per (style, width) on ``env``'s current state."""
+    """Median (wall, cpu) ms of a frame per (style, width) on ``env``'s current state."""
     import numpy as np
 
     sim = env.sim
@@ -98,10 +109,10 @@ def time_widths(env, widths, repeats: int) -> dict:
         for style in STYLES:
             ts = []
             for _ in range(repeats):
-                t0 = time.perf_counter()
+                t0 = clock()
                 sim.frame(0, [], style=style)
-                ts.append(time.perf_counter() - t0)
-            out[(style, width)] = 1e3 * float(np.median(ts))
+                ts.append(clock() - t0)
+            out[(style, width)] = 1e3 * np.median(ts, axis=0)
     return out
 
 
@@ -142,24 +153,29 @@ def main(argv=None) -> list[dict]:
     threads, wall = args.threads or "all", time.perf_counter() - start
     print(f"BallLift play loop (cpu, {threads} thread(s), train task 0, PD controller, "
           f"{args.warmup} warm-up + {args.steps} timed steps; {wall:.0f} s)")  # fmt: skip
-    head = (f"{'preset':9s} {'n_grid':>6s} {'frame':>9s} {'particles':>9s} {'steps/s':>8s} "
-            f"{'water ms':>8s} {'speed ms':>8s} {'dots ms':>8s} {'play steps/s':>12s}")  # fmt: skip
+    print("Each number: wall / CPU time of this process (steps/s, ms per frame).")
+    cols = ("steps/s", "water ms", "speed ms", "dots ms")
+    head = (f"{'preset':9s} {'n_grid':>6s} {'frame':>9s} {'particles':>9s} "
+            + " ".join(f"{c:>11s}" for c in cols) + f" {'play steps/s':>12s}")  # fmt: skip
     print(head)
     print("-" * len(head))
+    pair = lambda v, f: f"{v[0]:{f}}/{v[1]:{f}}"  # noqa: E731 - (wall, cpu) cell
     for r in rows:
         h, w = r["frame_shape"][:2]
         ms = r["render_ms"]
         print(f"{r['preset']:9s} {r['n_grid']:6d} {f'{w}x{h}':>9s} {r['particles']:9d} "
-              f"{r['steps_per_s']:8.1f} {ms['water']:8.1f} {ms['speed']:8.1f} "
-              f"{ms['particles']:8.1f} {r['loop_steps_per_s']:12.1f}")  # fmt: skip
+              f"{pair(r['steps_per_s'], '5.1f'):>11s} {pair(ms['water'], '5.1f'):>11s} "
+              f"{pair(ms['speed'], '5.1f'):>11s} {pair(ms['particles'], '5.1f'):>11s} "
+              f"{pair(r['loop_steps_per_s'], '5.1f'):>12s}")  # fmt: skip
     print()
-    print("render_scene ms per frame (median) by frame width, on each solver's last state")
-    head = f"{'preset':9s} {'n_grid':>6s} {'style':9s} " + " ".join(f"{w:>7d}" for w in args.widths)
+    print("ms per frame (median, wall / CPU) by frame width, on each solver's last state")
+    head = f"{'preset':9s} {'n_grid':>6s} {'style':9s} "
+    head += " ".join(f"{w:>11d}" for w in args.widths)
     print(head)
     print("-" * len(head))
     for (name, n_grid), table in widths.items():
         for style in STYLES:
-            cells = " ".join(f"{table[(style, w)]:7.1f}" for w in args.widths)
+            cells = " ".join(f"{pair(table[(style, w)], '5.1f'):>11s}" for w in args.widths)
             print(f"{name:9s} {n_grid:6d} {style:9s} {cells}")
     return rows
 
