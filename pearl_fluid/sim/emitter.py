@@ -1,11 +1,15 @@
 """Jet emitter maths: a counter-based random generator and the Ornstein-Uhlenbeck turbulence.
 
 The emitter at a tube outlet (or a free-standing one from ``Solver.add_emitter``) releases rows
-of particles across the outlet. One row holds ``n = round(width / s)`` particles at spacing
-``s = dx / particles_per_cell`` and is released each time the jet has advanced by ``s``, so
-the rate is ``speed * width / s^2`` particles per second, the volume flux divided by the area
-of one particle. The outlet velocity is the tube's rigid velocity at the outlet plus the jet
-speed along the (perturbed) tube axis.
+of particles across the outlet. One row holds ``n = max(1, round(width / s))`` particles
+spaced ``h = width / n`` across the outlet, so it spans the outlet exactly, and is released
+each time the jet has advanced by ``s = dx / particles_per_cell``. Each emitted particle
+carries the rest area ``s * h`` (its mass is density times that), so the mass flux is
+exactly ``density * speed * width`` at any outlet width; particles of the fixed area s^2
+would make it a staircase in the width (n s instead of width: up to +-14 % over BallLift's
+0.03 - 0.05 m at s = 10.4 mm). The rate is ``speed * n / s`` particles per second. The
+outlet velocity is the tube's rigid velocity at the outlet plus the jet speed along the
+(perturbed) tube axis.
 
 Turbulence: two independent, unit-variance Ornstein-Uhlenbeck processes xi_1, xi_2 per
 environment, advanced exactly each substep,

@@ -78,11 +78,13 @@ class Stages:
         self.dt = float(cfg.dt)
         self.spacing = float(cfg.spacing)
         self.rho0 = float(cfg.density)  # rest density of water and jelly, kg/m^3
-        # The nominal particle: one site of the square lattice of spacing s (an emitted
-        # particle). A particle's own rest area is `vol[e, i]` and its mass rho0 * vol: a
-        # fluid rectangle fits its lattice to the rectangle's sides (solver.add_fluid_rect), so
-        # its sites are (L_x / n_x) x (L_y / n_y), not s^2, and a fixed mass rho0 s^2 would make
-        # the block up to s / L heavier or lighter per side (+3.1 % for 0.1 m at s = 3.9 mm).
+        # The nominal particle: one site of the square lattice of spacing s. A particle's own
+        # rest area is `vol[e, i]` and its mass rho0 * vol: a fluid rectangle fits its lattice
+        # to the rectangle's sides (solver.add_fluid_rect), so its sites are
+        # (L_x / n_x) x (L_y / n_y), and the emitter's rows span the outlet width w, so its
+        # particles are s x (w / n_row) (emitter.py). A fixed mass rho0 s^2 would make a block
+        # up to s / (2 L) heavier or lighter per side (+3.1 % for 0.1 m at s = 3.9 mm) and the
+        # jet's flux a staircase in w.
         self.p_vol = self.spacing**2  # nominal particle area at rest, m^2 (per unit depth)
         self.p_mass = cfg.density * self.p_vol  # nominal particle mass, kg/m
         self.bc = cfg.boundary_codes()  # (left, right, bottom, top)
@@ -262,15 +264,17 @@ class Stages:
         d = axis(self.emit_ang[e] + amp * xi[1])
         perp = vec2(d.y, -d.x)
         vel = self.emit_vel[e] + speed * d
-        n_row = ti.max(1, ti.cast(ti.round(self.prm[e, P_OUTLET] / s), ti.i32))
-        area = s * s  # rest area of an emitted particle, m^2
+        width = self.prm[e, P_OUTLET]
+        n_row = ti.max(1, ti.cast(ti.round(width / s), ti.i32))
+        h = width / n_row  # spacing across the jet: a row spans the outlet exactly, m
+        area = s * h  # rest area of an emitted particle (rows are s apart along the jet), m^2
         mat = ti.cast(self.prm[e, P_EMIT_MAT], ti.i32)
         travel = self.emit_travel[e] + speed * dt
         n = self.n_part[e]
         while travel >= s:
             travel -= s
             for r in range(n_row):
-                p = self.emit_pos[e] + (r - 0.5 * (n_row - 1)) * s * perp + travel * d
+                p = self.emit_pos[e] + (r - 0.5 * (n_row - 1)) * h * perp + travel * d
                 inside = 0.0 <= p.x <= self.width and 0.0 <= p.y <= self.height
                 if inside:
                     if n < self.P:
