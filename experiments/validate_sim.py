@@ -21,17 +21,19 @@ HERE = str(Path(__file__).resolve().parent)
 if HERE not in sys.path:  # the package sits next to this file (also when imported by path)
     sys.path.insert(0, HERE)
 
-from sim_validation.figures import write_figures  # noqa: E402
+from sim_validation.figures import write_figures, write_inclined_figure  # noqa: E402
 from sim_validation.report import (  # noqa: E402
     FIGURES,
     REPO,
     ball_table,
     rows_dam,
+    rows_inclined,
     rows_jet,
     rows_tank,
     write_doc,
 )
 from sim_validation.scene_dam import run_dam_break  # noqa: E402
+from sim_validation.scene_inclined import run_inclined_jet  # noqa: E402
 from sim_validation.scene_jet import run_jet  # noqa: E402
 from sim_validation.scene_tank import run_tank  # noqa: E402
 from sim_validation.scenes import FINE_GRIDS, TEST_FLOAT, TEST_GRIDS  # noqa: E402
@@ -75,17 +77,20 @@ def main(argv: list[str] | None = None) -> list[tuple[str, ...]]:
         dams = [run_dam_break(cells_per_a=TEST_GRIDS["dam_cells_per_a"])]
         tanks = [run_tank(**TEST_FLOAT)]
         jets = [run_jet(cells_per_outlet=TEST_GRIDS["jet_cells_per_outlet"])]
+        inclined = [run_inclined_jet(cells_per_outlet=TEST_GRIDS["inclined_cells_per_outlet"])]
     else:
         dams = [run_dam_break(cells_per_a=n) for n in FINE_GRIDS["dam_cells_per_a"]]
         tanks = [run_tank(cells_per_depth=n) for n in FINE_GRIDS["tank_cells_per_depth"]]
         jets = [run_jet(cells_per_outlet=n) for n in FINE_GRIDS["jet"]]
-    rows = rows_dam(dams) + rows_tank(tanks) + rows_jet(jets)
+        inclined = [run_inclined_jet(cells_per_outlet=n) for n in FINE_GRIDS["inclined"]]
+    rows = rows_dam(dams) + rows_tank(tanks) + rows_jet(jets) + rows_inclined(inclined)
     header = ("check", "reference", "measured", "tolerance", "verdict")
     table = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     table += ["| " + " | ".join(row) + " |" for row in rows]
     print("\n".join(table))
     print("\n".join(ball_table(tanks)))
     write_figures(dams, tanks, jets, args.out)
+    write_inclined_figure(inclined, args.out)
     seconds = time.perf_counter() - start
     print(f"\nfigures in {args.out}; total {seconds:.0f} s wall")
     if args.write_doc:

@@ -1,6 +1,6 @@
 """Validation of the MLS-MPM solver against experiments and physical laws.
 
-Five checks, each against an external reference (docs/sim_validation.md explains the
+Six checks, each against an external reference (docs/sim_validation.md explains the
 tolerances):
 
 1. Dam break: the surge front z/a against T = t sqrt(2 g / a) of a water column of width a and
@@ -11,17 +11,20 @@ tolerances):
 4. Free jet: a vertical jet of speed v rises to v^2 / (2 g), less a stated loss.
 5. Jet on ball: the force on a fixed ball in the jet against the momentum flux rho q v_b, and a
    ball lighter than that lift hovers while a heavier one falls.
+6. Inclined jet: a free jet at 60 degrees keeps its centreline on the ballistic parabola up to
+   the apex, and its upper edge rises to the apex of a slender incompressible jet, half the
+   widened width w / cos a above the centre; the vertical free jet rises to v^2 / (2 g).
 
 Modules (imports point one way, top to bottom):
 
 - ``reference``: the embedded Martin & Moyce (1952) table and the tolerances, with their
   justification.
 - ``metrics``: the measurements (front tracking, pressure profile, free-surface level,
-  submerged fraction, jet apex, time-shift fit, momentum balance), plain NumPy, tested on
-  synthetic data by ``tests/sim/test_validation_metrics.py``.
+  submerged fraction, jet apex and centreline, time-shift fit, momentum balance), plain
+  NumPy, tested on synthetic data by ``tests/sim/test_validation_metrics.py``.
 - ``scenes``: the CPU solver factory, boundaries and grid presets shared by the scenes;
-  ``scene_dam``, ``scene_tank``, ``scene_jet``: the scene runners (public ``pearl_fluid.sim``
-  API only; Taichi is initialised by the caller, never at import).
+  ``scene_dam``, ``scene_tank``, ``scene_jet``, ``scene_inclined``: the scene runners (public
+  ``pearl_fluid.sim`` API only; Taichi is initialised by the caller, never at import).
 - ``checks``: the comparisons of a measured scene with its reference.
 - ``report``: the table rows with their verdicts and the ``--write-doc`` block writer;
   ``figures``: the PNGs under ``docs/figures/sim/``.

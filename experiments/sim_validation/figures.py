@@ -1,4 +1,5 @@
-"""The validation figures: dam-break front, still tank and floating balls, jets (PNG, Agg)."""
+"""The validation figures: dam-break front, still tank and floating balls, jets, inclined jets
+(PNG, Agg)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 from .checks import check_dam_break
 from .reference import MARTIN_MOYCE_T_ORIGIN_UNCERTAINTY, RHO_WATER, load_martin_moyce
 from .scene_dam import DamBreak
+from .scene_inclined import InclinedJet
 from .scene_jet import Jet
 from .scene_tank import Tank
 
@@ -114,4 +116,67 @@ def write_figures(dams: list[DamBreak], tanks: list[Tank], jets: list[Jet], out:
     fig.colorbar(art, ax=axs[3], label="v_y (m/s)")
     fig.tight_layout()
     fig.savefig(out / "validation_jet.png", dpi=110)
+    plt.close(fig)
+
+
+def write_inclined_figure(jets: list[InclinedJet], out: Path) -> None:
+    """Write validation_inclined_jet.png: the inclined jet against ballistics, and the vertical.
+
+    Args:
+        jets: the measured jets, coarse to fine (the finest gives the snapshots).
+        out: the figure directory (created when missing).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    j = jets[-1]
+    inclined = [e for e in range(j.angles.size) if np.isfinite(j.edge_continuity[e])]
+    vertical = [e for e in range(j.angles.size) if not np.isfinite(j.edge_continuity[e])]
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4), width_ratios=(1.6, 1, 0.8))
+    for e in inclined:
+        x0, y0 = j.outlet[e]
+        snap = j.snapshots[e]
+        speed = np.hypot(snap[:, 2], snap[:, 3])
+        art = axs[0].scatter(snap[:, 0], snap[:, 1], s=0.3, c=speed, cmap="viridis")
+        axs[0].plot(x0 + j.centre_x, y0 + j.centre_ref[e], "k--", label="ballistic, centre")
+        a = np.radians(j.angles[e])
+        lip = 0.5 * j.width * np.array([-np.sin(a), np.cos(a)])  # upper lip from the centre, m
+        axs[0].plot(
+            x0 + lip[0] + j.centre_x, y0 + lip[1] + j.centre_ref[e], "k:", label="upper lip, rigid"
+        )
+        axs[0].plot(x0 + j.centre_x, y0 + j.centre[e], "r-", lw=1, label="centreline (flux)")
+        axs[0].axhline(y0 + j.edge_continuity[e], color="C1", ls="--", label="continuity edge")
+        fig.colorbar(art, ax=axs[0], label="|v| (m/s)")
+        for jj in jets:
+            n = round(jj.width / jj.dx)
+            dev = (jj.centre[e] - jj.centre_ref[e]) / jj.width
+            keep = jj.centre_ref[e] >= 0.0
+            axs[1].plot(jj.centre_x[keep], dev[keep], label=f"{n} cells/outlet")
+        x_apex = j.speed**2 * np.sin(2 * a) / (2 * 9.81)
+        axs[1].axvline(x_apex, color="k", ls=":", label="apex")
+    axs[0].set_aspect("equal")
+    axs[0].set_xlim(0.0, 0.5)
+    axs[0].set_ylim(0.0, 0.3)
+    axs[0].legend(fontsize=7, loc="upper right")
+    axs[0].set_title(f"Inclined jet, {j.angles[inclined[0]]:.0f} deg, v = {j.speed} m/s")
+    axs[1].axhline(0.0, color="k", lw=0.5)
+    axs[1].set_xlabel("x from the nozzle (m)")
+    axs[1].set_ylabel("centreline - ballistic (outlet widths)")
+    axs[1].legend(fontsize=7)
+    axs[1].set_title("Centreline against the parabola")
+    for e in vertical:
+        snap = j.snapshots[e]
+        art = axs[2].scatter(snap[:, 0], snap[:, 1], s=0.3, c=snap[:, 3], cmap="coolwarm")
+        axs[2].axhline(j.outlet[e, 1] + j.apex_ballistic[e], color="k", ls="--", label="v^2/(2g)")
+        axs[2].set_xlim(j.outlet[e, 0] - 0.12, j.outlet[e, 0] + 0.12)
+        axs[2].set_ylim(0.0, 0.32)
+        axs[2].set_aspect("equal")
+        axs[2].legend(fontsize=7)
+        axs[2].set_title("Vertical jet (emitter), end of run")
+        fig.colorbar(art, ax=axs[2], label="v_y (m/s)")
+    fig.tight_layout()
+    fig.savefig(out / "validation_inclined_jet.png", dpi=110)
     plt.close(fig)

@@ -292,3 +292,37 @@ def best_time_shift(
         if rms < best_rms:
             best, best_rms, best_res = float(tau), rms, res
     return best, best_res
+
+
+def flux_centreline(
+    x: np.ndarray, y: np.ndarray, u: np.ndarray, particle_area: float, edges: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centreline and thickness of a jet that crosses each vertical line once (u > 0).
+
+    In a column [edges[k], edges[k + 1]) the centreline is the height of the centroid of the
+    horizontal mass flux, sum(y u) / sum(u) over the particles moving forward: the line the
+    jet's momentum follows, insensitive to slow water on its edges. The thickness is the
+    water area in the column over the column's width (the jet's width where it is
+    horizontal, at its apex).
+
+    Args:
+        x: (N,) particle x, m.
+        y: (N,) particle heights, m.
+        u: (N,) horizontal velocities, m/s.
+        particle_area: rest area of one particle, m^2.
+        edges: (K + 1,) increasing column edges, m.
+
+    Returns:
+        ``(centre, thickness)``: (K,) heights in m (NaN in a column without forward flux)
+        and (K,) thicknesses in m.
+    """
+    k = np.searchsorted(edges, x, side="right") - 1
+    inside = (k >= 0) & (k < edges.size - 1)
+    n_col = edges.size - 1
+    area = np.bincount(k[inside], minlength=n_col) * particle_area
+    fwd = inside & (u > 0)
+    flux = np.bincount(k[fwd], weights=u[fwd], minlength=n_col)
+    moment = np.bincount(k[fwd], weights=u[fwd] * y[fwd], minlength=n_col)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centre = np.where(flux > 0, moment / flux, np.nan)
+    return centre, area / np.diff(edges)

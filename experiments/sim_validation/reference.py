@@ -90,3 +90,15 @@ JET_HEAD_RANGE = (0.97, 1.15)
 JET_FORCE_RANGE = (0.4, 2.0)
 # The box balance samples fluxes and pressure in bands of 2 cells: ~2 % noise.
 JET_CV_TOL = 0.05
+# Inclined jet (scene_inclined): the upper edge's apex against a slender incompressible jet,
+# v^2 sin^2 a / (2 g) + w / (2 cos a). The slender-jet reference ignores the jet's
+# thickness, which at the apex is 0.6 of the radius of curvature u^2 / g of its path at
+# 60 degrees (Bernoulli then makes the upper edge slower than the centre, 0.64 against
+# 1.0 m/s); measured 0.97-0.98 x, so the band is 0.93 .. 1.03. A jet translated rigidly
+# from the nozzle (the upper lip's parabola) would be 0.88 x: outside the band.
+INCLINED_EDGE_RANGE = (0.93, 1.03)
+# Its centreline (mass-flux centroid of each vertical column) against the nozzle centre's
+# parabola, from the nozzle to the apex, in outlet widths w (measured <= 0.05 w, i.e. the
+# emission rows of one spacing and the column binning); its apex height within 3 %.
+INCLINED_CENTRE_TOL = 0.15
+INCLINED_APEX_TOL = 0.03

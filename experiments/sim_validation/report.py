@@ -6,6 +6,7 @@ tolerances of ``reference``, the same the tests assert.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,9 @@ from .reference import (
     HYDRO_COMPRESSION_TOL,
     HYDRO_PROFILE_TOL,
     HYDRO_SLOPE_TOL,
+    INCLINED_APEX_TOL,
+    INCLINED_CENTRE_TOL,
+    INCLINED_EDGE_RANGE,
     JET_CV_TOL,
     JET_FORCE_RANGE,
     JET_HEAD_RANGE,
@@ -27,6 +31,7 @@ from .reference import (
     load_martin_moyce,
 )
 from .scene_dam import DamBreak
+from .scene_inclined import InclinedJet
 from .scene_jet import Jet
 from .scene_tank import Tank
 
@@ -227,4 +232,62 @@ def rows_jet(jets: list[Jet]) -> list[tuple[str, ...]]:
                 "pass" if ok else "FAIL",
             )
         )
+    return rows
+
+
+def rows_inclined(jets: list[InclinedJet]) -> list[tuple[str, ...]]:
+    """Table rows of the free jets from ``add_emitter``: upper-edge apex and centreline.
+
+    Args:
+        jets: the measured jets, coarse to fine.
+
+    Returns:
+        Rows (check, reference, measured, tolerance, verdict).
+    """
+    rows = []
+    for j in jets:
+        n = round(j.width / j.dx)
+        for e, angle in enumerate(j.angles):
+            apex, edge = j.apex_ballistic[e], j.edge_apex[e]
+            if np.isfinite(j.edge_continuity[e]):
+                ratio = edge / j.edge_continuity[e]
+                ok = INCLINED_EDGE_RANGE[0] <= ratio <= INCLINED_EDGE_RANGE[1]
+                rows.append(
+                    (
+                        f"inclined jet {angle:.0f} deg, {n} cells/outlet: upper edge",
+                        f"v^2 sin^2 a/(2g) + w/(2 cos a) = {j.edge_continuity[e]:.4f} m "
+                        f"(rigid lip {j.edge_rigid[e]:.4f})",
+                        f"apex {edge:.4f} m = {ratio:.3f} x; {edge / apex:.3f} x the centre's "
+                        f"apex; width there {j.apex_thickness[e]:.4f} m (w/cos a "
+                        f"{j.width / math.cos(math.radians(angle)):.4f})",
+                        f"{INCLINED_EDGE_RANGE}",
+                        "pass" if ok else "FAIL",
+                    )
+                )
+                rel = j.centre_apex[e] / apex - 1.0
+                dev = j.centre_dev_rise[e] / j.width
+                ok = abs(rel) <= INCLINED_APEX_TOL and dev <= INCLINED_CENTRE_TOL
+                rows.append(
+                    (
+                        f"inclined jet {angle:.0f} deg, {n} cells/outlet: centreline",
+                        f"ballistic, apex v^2 sin^2 a/(2g) = {apex:.4f} m",
+                        f"apex {j.centre_apex[e]:.4f} m ({rel:+.3f}); max abs(dev) {dev:.3f} w "
+                        f"to the apex, {j.centre_dev_fall[e] / j.width:.2f} w after it",
+                        f"apex {INCLINED_APEX_TOL}; {INCLINED_CENTRE_TOL} w to the apex",
+                        "pass" if ok else "FAIL",
+                    )
+                )
+            else:  # vertical: the column's energy and the fountain's head
+                ok = abs(j.rise_bernoulli[e] / apex - 1) <= JET_RISE_TOL
+                ok = ok and JET_HEAD_RANGE[0] <= edge / apex <= JET_HEAD_RANGE[1]
+                rows.append(
+                    (
+                        f"vertical free jet (emitter), {n} cells/outlet",
+                        f"rise v^2/(2g) = {apex:.4f} m",
+                        f"Bernoulli fit {j.rise_bernoulli[e]:.4f} m; head apex {edge:.4f} m = "
+                        f"{edge / apex:.3f} x, steady {j.edge_steady[e] / apex:.3f} x",
+                        f"{JET_RISE_TOL}; head in {JET_HEAD_RANGE}",
+                        "pass" if ok else "FAIL",
+                    )
+                )
     return rows

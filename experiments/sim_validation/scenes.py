@@ -1,8 +1,9 @@
 """What the validation scenes share: a CPU solver factory, boundaries and grid presets.
 
-The scene runners (``scene_dam``, ``scene_tank``, ``scene_jet``) build their scenes through
-``cpu_solver`` with the public ``pearl_fluid.sim`` API only; the solver is imported when a scene
-is built, so importing this package needs neither Taichi nor the solver.
+The scene runners (``scene_dam``, ``scene_tank``, ``scene_jet``, ``scene_inclined``) build
+their scenes through ``cpu_solver`` with the public ``pearl_fluid.sim`` API only; the solver is
+imported when a scene is built, so importing this package needs neither Taichi nor the
+solver.
 """
 
 from __future__ import annotations
@@ -40,8 +41,13 @@ def cpu_solver(**config: object) -> Solver:
 
 
 # grid presets: the tests' coarse scenes, and the script's resolution sweeps
-TEST_GRIDS = {"dam_cells_per_a": 10, "jet_cells_per_outlet": 3}
+TEST_GRIDS = {"dam_cells_per_a": 10, "jet_cells_per_outlet": 3, "inclined_cells_per_outlet": 3}
 # The test's tank: R = 4 dx (below ~3 cells per radius a ball is not resolved) in a narrower
 # tank, so the test stays CI-sized; statics do not depend on the tank width.
 TEST_FLOAT = {"cells_per_depth": 16, "width": 0.15, "settle": 1.0, "average": 0.4}
-FINE_GRIDS = {"dam_cells_per_a": (10, 20, 40), "tank_cells_per_depth": (8, 16, 24), "jet": (3, 6)}
+FINE_GRIDS = {
+    "dam_cells_per_a": (10, 20, 40),
+    "tank_cells_per_depth": (8, 16, 24),
+    "jet": (3, 6),
+    "inclined": (3, 6),
+}

@@ -2,9 +2,9 @@
 
 Each test compares a measurement of experiments/sim_validation/ with an external reference:
 Martin & Moyce's (1952) dam-break front, the hydrostatic law and the equation of state,
-Archimedes' principle, the ballistic rise of a free jet and the momentum flux of a jet on a
-ball. The tolerances (and why they are what they are) are in docs/sim_validation.md; the
-script runs the same scenes on finer grids.
+Archimedes' principle, the ballistic rise of a free jet, the momentum flux of a jet on a
+ball, and the inclined jet against ballistics and continuity. The tolerances (and why they are
+what they are) are in docs/sim_validation.md; the script runs the same scenes on finer grids.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ checks = validation_module("checks")
 reference = validation_module("reference")
 scene_dam = validation_module("scene_dam")
 scene_jet = validation_module("scene_jet")
+scene_inclined = validation_module("scene_inclined")
 scene_tank = validation_module("scene_tank")
 scenes = validation_module("scenes")
 RHO, G = reference.RHO_WATER, 9.81
@@ -114,3 +115,41 @@ def test_light_ball_hovers_and_heavy_ball_falls(jet):
     # the heavy ball ends up resting on the tube (outlet + radius), not inside it
     assert heavy[-1] == pytest.approx(jet.outlet_y + jet.radius, abs=0.5 * jet.dx)
     assert math.isfinite(jet.force_mean)
+
+
+# ------------------------------------------------------------------------------ inclined jets
+@pytest.fixture(scope="module")
+def inclined(taichi_cpu):
+    # env 0: 60 degrees above the horizontal; env 1: vertical (free emitters, no tube)
+    return scene_inclined.run_inclined_jet(
+        cells_per_outlet=scenes.TEST_GRIDS["inclined_cells_per_outlet"], angles=(60.0, 90.0)
+    )
+
+
+def test_inclined_jet_centreline_is_ballistic_to_the_apex(inclined):
+    j, w = inclined, inclined.width
+    assert j.centre_apex[0] == pytest.approx(j.apex_ballistic[0], rel=reference.INCLINED_APEX_TOL)
+    assert j.centre_dev_rise[0] <= reference.INCLINED_CENTRE_TOL * w
+    # past the apex the thick jet's slow upper water falls on shorter parabolas: the flux
+    # centroid drops below the centre's parabola (docs, section 6), never above it
+    after = (j.centre_x > j.speed**2 * math.sin(2 * math.radians(60.0)) / (2 * G)) & (
+        j.centre_ref[0] >= 0.0
+    )
+    assert np.nanmax(j.centre[0, after] - j.centre_ref[0, after]) < 0.1 * w
+
+
+def test_inclined_jet_upper_edge_is_the_widened_jet_not_the_nozzle_lip(inclined):
+    j = inclined
+    lo, hi = reference.INCLINED_EDGE_RANGE
+    assert lo * j.edge_continuity[0] <= j.edge_apex[0] <= hi * j.edge_continuity[0]
+    # the rigid nozzle section's upper lip would stay far below: the widening is real
+    assert j.edge_apex[0] > j.edge_rigid[0] + 0.5 * (j.edge_continuity[0] - j.edge_rigid[0])
+    # and the jet is as wide as continuity asks where only v cos a is left (w / cos a = 2 w)
+    assert j.apex_thickness[0] == pytest.approx(2.0 * j.width, rel=0.15)
+
+
+def test_vertical_free_jet_rises_to_v2_over_2g(inclined):
+    j = inclined
+    assert j.rise_bernoulli[1] == pytest.approx(j.apex_ballistic[1], rel=reference.JET_RISE_TOL)
+    lo, hi = reference.JET_HEAD_RANGE
+    assert lo * j.apex_ballistic[1] <= j.edge_apex[1] <= hi * j.apex_ballistic[1]

@@ -175,3 +175,24 @@ def test_control_volume_force_counts_the_pressure_under_a_resting_column():
     assert weight_only == pytest.approx(-reference.RHO_WATER * g * 0.03 * w, rel=1e-9)
     f = metrics.control_volume_force(pos, np.zeros_like(pos), m, box, 0.004, g, j, K)
     assert abs(f) < 0.01 * abs(weight_only)
+
+
+def test_flux_centreline_of_a_band_with_a_sheared_profile():
+    # a horizontal band 0.1 <= y < 0.2 with u growing linearly in y: the flux centroid sits
+    # above the geometric middle, at the closed form int y u dy / int u dy
+    spacing = 0.001
+    x, y = _lattice((0.0, 0.1), (0.04, 0.2), spacing)
+    u = y - 0.05  # m/s, from 0.05 to 0.15
+    u = np.concatenate([u, [-1.0]])  # one backward particle: not counted in the flux
+    x, y = np.concatenate([x, [0.005]]), np.concatenate([y, [0.5]])
+    edges = np.array([0.0, 0.01, 0.02, 0.04, 0.05])
+    centre, thickness = metrics.flux_centreline(x, y, u, spacing**2, edges)
+    lo, hi = 0.1, 0.2
+    exact = ((hi**3 - lo**3) / 3 - 0.05 * (hi**2 - lo**2) / 2) / (
+        (hi**2 - lo**2) / 2 - 0.05 * (hi - lo)
+    )
+    np.testing.assert_allclose(centre[:3], exact, atol=1e-5)
+    assert np.isnan(centre[3])  # an empty column
+    np.testing.assert_allclose(thickness[1:3], 0.1, rtol=1e-9)
+    assert thickness[0] == pytest.approx(0.1 + spacing**2 / 0.01, rel=1e-9)  # + the stray
+    assert thickness[3] == 0.0
