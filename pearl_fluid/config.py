@@ -26,6 +26,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from pearl_fluid.envs.mpc import MPCConfig
+
 ALGOS = ("pearl", "sac", "sac_oracle")
 LOGGER_MODES = ("disabled", "offline", "online")
 SAC_VARIANTS = ("v_target", "twin_target_auto_alpha")
@@ -207,6 +209,9 @@ class RenderConfig:
     task_index: int = 0  # which sampled task to film
     num_episodes: int = 1  # the policy adapts across episodes (first with z ~ prior)
     max_steps: int | None = None  # per episode (None = the family's horizon)
+    # Settings of render.controller=mpc (ball_lift only): mode oracle|fair, horizon,
+    # candidates, draws, rounds, elites, ... (pearl_fluid.envs.mpc.MPCConfig).
+    mpc: MPCConfig = field(default_factory=MPCConfig)
 
 
 @dataclass
@@ -412,6 +417,10 @@ def validate(cfg: DictConfig) -> None:
     )
     for key, value in (("meta_test.split", mt.split), ("render.split", cfg.render.split)):
         _check(value in ("train", "test"), key, value, "train | test")
+    try:
+        MPCConfig(**OmegaConf.to_container(cfg.render.mpc)).validate()
+    except ValueError as err:
+        raise ValueError(f"render.mpc: {err}") from None
     rates = {
         "algo.discount": (cfg.algo.discount, 0.0, 1.0),
         "algo.tau": (cfg.algo.tau, 0.0, 1.0),

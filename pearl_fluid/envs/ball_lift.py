@@ -3,9 +3,10 @@
 A tube stands on the floor of a box that is the seed's: open on the left, right and bottom,
 so water drains and its particles are recycled, and the top bounces. The ball is held only by
 the top and by a net at ``ball_floor`` (default 0.15 m, just above the tube's outlet; water
-passes through it), which catches it so the jet can lift a resting ball again. A ball pushed
-out through an open side is lost and ends the episode. (``ball_walls=True`` makes the open
-sides walls for the ball, as release 0.1.0 did; that is not the seed's box.) The tube ejects water (or jelly) continuously, with an
+passes through it), which catches it (a ball that lands on it stops) so the jet can lift it
+again. A ball pushed out through an open side is lost and ends the episode.
+(``ball_walls=True`` makes the open sides walls for the ball, as release 0.1.0 did; that is
+not the seed's box.) The tube ejects water (or jelly) continuously, with an
 Ornstein-Uhlenbeck fluctuation of speed and direction at the outlet, so no fixed tube position
 and angle keeps the ball at the target: the controller must react. The agent controls the
 tube's horizontal and angular acceleration.
@@ -62,12 +63,13 @@ None = the seed's ``v_max = max(jet_speed, sqrt(2 g (H - 2 r)))``). Both terms a
 | termination | condition |
 |---|---|
 | ``truncated`` | after ``max_episode_steps`` steps (default 250 = 10 s) |
-| ``terminated`` | the ball's centre left the box through an open side (``info["ball_left_box"]``, reward 0) |
+| ``terminated`` | the ball's centre left by an open side (``info["ball_left_box"]``, reward 0) |
 | ``terminated`` | the simulation went non-finite (``info["nonfinite"]``, reward 0) |
 
 ``info``: ``ball_height`` (m), ``target_height`` (m), ``reward_height``, ``reward_velocity``,
-``nonfinite`` (bool), ``ball_left_box`` (bool), ``clipped_actions`` (int), ``time`` (s into the episode), ``particles``
-(active count), ``dropped_particles`` (emissions lost to a full pool, cumulative).
+``nonfinite`` (bool), ``ball_left_box`` (bool), ``clipped_actions`` (int), ``time`` (s into
+the episode), ``particles`` (active count), ``dropped_particles`` (emissions lost to a full
+pool, cumulative).
 
 Reset: the tube stands at the centre +- ``tube_start_spread``, upright and still; the ball
 rests near the top (``ball_start_gap`` below it) above the tube +- ``ball_start_spread``; then

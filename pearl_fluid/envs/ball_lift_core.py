@@ -218,8 +218,12 @@ class BallLiftSim:
 
     # ---- stepping ---------------------------------------------------------------------------
     def run(self, actions: np.ndarray, envs: Sequence[int]) -> None:
-        """Apply clipped actions (E, 2) in [-1, 1] to ``envs`` for one control period."""
-        accel = actions * self.accel_limits
+        """Apply clipped actions (E, 2) in [-1, 1] to ``envs`` for one control period; the
+        other envs keep their commands (a planner's clones never touch the real env)."""
+        idx = list(envs)
+        accel = self.solver.tube_control()
+        a = np.broadcast_to(np.asarray(actions, dtype=np.float64), (self.num_envs, 2))
+        accel[idx] = a[idx] * self.accel_limits[idx]
         self.solver.set_tube_control(accel)
         t0 = time.perf_counter()
         self.solver.run(self.step_duration, envs=list(envs))

@@ -14,8 +14,11 @@ others), and Gaussian perturbations of the warm start; later rounds sample aroun
 of the ``elites`` best sequences, with their spread. The first action of the best sequence
 seen in any round is executed and its sequence is the next warm start.
 
-Score: the sum of the env's reward over the horizon; a clone whose ball leaves the box (or
-whose simulation goes non-finite) stops and earns nothing for the rest of the horizon.
+Score: the sum of the env's reward over the horizon plus a terminal value, the last reward
+continued with discount ``terminal_discount`` (``r_H * g / (1 - g)``, 19 rewards at 0.95). A
+clone whose ball leaves the box (or whose simulation goes non-finite) stops and earns nothing
+more, terminal value included: leaving the box forfeits the rest of the episode, and a
+horizon of half a second alone would price that at only the few steps it can see.
 
 Two modes, differing only in what the clones know of the future turbulence:
 
@@ -65,6 +68,7 @@ class MPCConfig:
         init_std: spread of the first round's perturbations (actions are in [-1, 1]).
         min_std: floor of the spread in later rounds.
         include_pd: score the PD controller in closed loop among the first round's candidates.
+        terminal_discount: discount g of the terminal value ``r_H * g / (1 - g)`` (0 = none).
         seed: seed of the perturbations and of the fair mode's turbulence draws.
     """
 
@@ -77,6 +81,7 @@ class MPCConfig:
     init_std: float = 0.5
     min_std: float = 0.05
     include_pd: bool = True
+    terminal_discount: float = 0.95
     seed: int = 0
 
     def validate(self) -> None:
@@ -101,6 +106,9 @@ class MPCConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and 0 <= v <= 2):
                 raise ValueError(f"{name}={v!r} out of range; allowed [0, 2]")
+        g = self.terminal_discount
+        if not (isinstance(g, int | float) and 0 <= g < 1):
+            raise ValueError(f"terminal_discount={g!r} out of range; allowed [0, 1)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {self.seed!r}")
 
@@ -180,7 +188,8 @@ class MPCController:
             seqs = mean[None] + std[None] * self.rng.standard_normal((cfg.candidates, H, 2))
             seqs[0] = mean
             pd_row = 1 if (r == 0 and cfg.include_pd and cfg.candidates > 1) else None
-            seqs = np.clip(seqs, -1.0, 1.0)
+            # float32, as the env receives an executed action: the clones then see exactly it
+            seqs = np.clip(seqs, -1.0, 1.0).astype(np.float32).astype(np.float64)
             scores, rewards, seqs = self._score(seqs, pd_row, state, draw_seeds)
             k = int(np.argmax(scores))
             if scores[k] > best[0]:
@@ -227,7 +236,8 @@ class MPCController:
                     states[j] = out["state"][e]
                     if out["ball_left_box"][e] or out["nonfinite"][e]:
                         alive[j] = False
-        per_clone = rewards.sum(1)
+        g = cfg.terminal_discount
+        per_clone = rewards.sum(1) + alive * rewards[:, -1] * (g / (1.0 - g))
         scores = per_clone.reshape(C, D).mean(1)
         return scores, rewards.reshape(C, D, H).mean(1), seqs
 

@@ -16,7 +16,8 @@ class Readers:
 
     def particles(self, env: int = 0) -> dict[str, np.ndarray]:
         """Active particles of one env: ``x`` (N, 2) m, ``v`` (N, 2) m/s, ``material`` (N,)
-        int codes (``MATERIALS``), ``J`` (N,) volume ratio."""
+        int codes (``MATERIALS``), ``J`` (N,) volume ratio, ``mass`` (N,) kg/m (rest density
+        times the particle's rest area)."""
         e = self._env(env)
         self._k_read_particles(e, self._pbuf)
         n = int(self.n_part[e])
@@ -26,6 +27,7 @@ class Readers:
             "v": a[:, 2:4].copy(),
             "material": a[:, 4].astype(np.int32),
             "J": a[:, 5].copy(),
+            "mass": self.cfg.density * self.vol.to_numpy()[e, :n].astype(np.float64),
         }
 
     def balls(self) -> dict[str, np.ndarray]:
@@ -178,9 +180,10 @@ class Readers:
                 xp = self.x[e, p]
                 i = ti.math.clamp(ti.cast(ti.floor(xp[0] / self.width * W), ti.i32), 0, W - 1)
                 j = ti.math.clamp(ti.cast(ti.floor(xp[1] / self.height * H), ti.i32), 0, H - 1)
-                out[e, 0, j, i] += self.p_mass * self.v[e, p][0]
-                out[e, 1, j, i] += self.p_mass * self.v[e, p][1]
-                out[e, 2, j, i] += self.p_mass
+                m = self.cfg.density * self.vol[e, p]  # the particle's own mass, kg/m
+                out[e, 0, j, i] += m * self.v[e, p][0]
+                out[e, 1, j, i] += m * self.v[e, p][1]
+                out[e, 2, j, i] += m
         for e, j, i in ti.ndrange(self.E, H, W):
             m = out[e, 2, j, i]
             if m > 0:

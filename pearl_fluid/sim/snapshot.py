@@ -1,9 +1,9 @@
 """Per-environment snapshots of the solver: ``get_state``, ``set_state`` and ``copy_env``.
 
-An environment's future depends on its particles (position, velocity, APIC matrix, deformation
-gradient, volume ratio, material), its ball, its tube and emitter, its turbulence generator
-(seed, draw counter and the Ornstein-Uhlenbeck state), its fault flags, its commanded tube
-accelerations and its physical parameters. All of them sit in env-indexed rows of the
+An environment's future depends on its particles (position, velocity, APIC matrix,
+deformation gradient, volume ratio, rest area, material), its ball, its tube and emitter, its
+turbulence generator (seed, draw counter and the Ornstein-Uhlenbeck state), its fault flags,
+its commanded tube accelerations and its physical parameters. All of them sit in env-indexed rows of the
 solver's fields plus a few host-side copies (the parameter dicts, the seeds, the control).
 The grid is not part of the state: every substep clears it before use, and so are the
 scratch lists of one substep (``dead``, the contact system), which are rebuilt each substep
@@ -28,7 +28,7 @@ import taichi as ti
 
 from .config import PARAMS
 
-STATE_VERSION = 1  # bump when the layout of ``get_state`` changes
+STATE_VERSION = 2  # bump when the layout of ``get_state`` changes
 
 
 @ti.data_oriented
@@ -36,7 +36,7 @@ class Snapshots:
     """Mixin of ``Solver``: snapshot and copy of one environment (module docstring)."""
 
     # Particle fields (E, P, ...): their first n_part[e] rows belong to the state.
-    _PARTICLE_FIELDS = ("x", "v", "C", "F", "J", "mat")
+    _PARTICLE_FIELDS = ("x", "v", "C", "F", "J", "vol", "mat")
     # Per-env fields (E, ...) that belong to the state (the row e of each).
     _ENV_FIELDS = (
         "n_part",

@@ -368,6 +368,10 @@ class Solver(Stages, Readers, Snapshots):
         self._ctrl = a.astype(np.float32)
         self._ctrl_dirty = True
 
+    def tube_control(self) -> np.ndarray:
+        """The commanded tube accelerations (n_envs, 2) in (m/s^2, rad/s^2), a copy."""
+        return self._ctrl.astype(np.float64)
+
     def add_emitter(
         self,
         position: Iterable[float],

@@ -426,12 +426,16 @@ class Stages:
                     if outward > 0:
                         v[d] = -v[d] if ti.static(code == BOUNCE) else 0.0
         # The net: an obstacle for the ball only (water passes through), checked every
-        # substep so a falling ball never sinks through it between control steps.
+        # substep so a falling ball never sinks through it between control steps. It catches
+        # the ball: a ball pressed into it stops (no slip, no spin), as in a hand. A slip
+        # contact would let a ball that lands with any sideways speed slide along the net
+        # and out through an open side, since nothing else in the seed's box holds it.
         pen_net = self.prm[e, P_BFLOOR] + R - x[1]
         if self.prm[e, P_BFLOOR] > 0 and pen_net > 0:
             x[1] += pen_net
             if v[1] < 0:
-                v[1] = 0.0
+                v = vec2(0.0, 0.0)
+                w = 0.0
         if self.ball_fixed[e]:
             x = self.ball_x[e]
             v = vec2(0.0, 0.0)

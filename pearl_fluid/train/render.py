@@ -51,6 +51,21 @@ def _controller(factory: Any, env: Any, task: Any) -> Any:
     return factory(**kwargs)
 
 
+def _mpc(cfg: DictConfig, family: Any, task: Any) -> tuple[Any, Any]:
+    """The BallLift env with planning envs and its MPC, from ``render.mpc``."""
+    from pearl_fluid.envs.ball_lift_spec import BallLiftConfig
+    from pearl_fluid.envs.mpc import MPCConfig, MPCController, make_mpc_env
+
+    if not isinstance(getattr(family, "config", None), BallLiftConfig):
+        raise ValueError(
+            f"render.controller=mpc plans in clones of the BallLift simulator; task "
+            f"{cfg.task.name or cfg.task._target_!r} is not ball_lift (use task=ball_lift)"
+        )
+    mpc = MPCConfig(**dict(cfg.render.mpc))
+    env = make_mpc_env(family.check_task(task), family.config, mpc)
+    return env, MPCController(env, config=mpc)
+
+
 def _act(controller: Any, obs: Any, info: dict) -> np.ndarray:
     for method in ("act", "__call__"):
         fn = getattr(controller, method, None)
@@ -118,9 +133,14 @@ def render(cfg: DictConfig, init_taichi: bool = False) -> dict[str, Any]:
         init_runtime(cfg, taichi=None if init_taichi else False)
         family = make_family(cfg)
         task = _task(cfg, family)
-        env = family.make_env(task)
+        if cfg.render.controller == "mpc":
+            env, controller = _mpc(cfg, family, task)
+        else:
+            env = family.make_env(task)
+            controller = None
         try:
-            controller = _controller(factory, env, task)
+            if controller is None:
+                controller = _controller(factory, env, task)
             if callable(getattr(controller, "reset", None)):
                 controller.reset(int(cfg.seed))
             obs, info = env.reset(seed=int(cfg.seed))

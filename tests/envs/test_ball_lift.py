@@ -18,7 +18,14 @@ from pearl_fluid.envs.ball_lift_core import (
 )
 from tests.envs.shared import TEST_CONFIG, single_env
 
-INFO_KEYS = {"ball_height", "reward_height", "reward_velocity", "nonfinite", "clipped_actions"}
+INFO_KEYS = {
+    "ball_height",
+    "reward_height",
+    "reward_velocity",
+    "nonfinite",
+    "ball_left_box",
+    "clipped_actions",
+}
 
 
 @pytest.fixture
@@ -182,18 +189,51 @@ def test_render(env) -> None:
     env.reset(seed=0)
     env.step(np.zeros(2))
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.shape == (256, 256, 3)
+    w = env.config.render_width
+    assert frame.dtype == np.uint8 and frame.shape == (w, w, 3)
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 5  # particles, ball, tube, HUD
 
 
-def test_ball_stays_in_the_box_and_on_the_net(env) -> None:
+def test_net_catches_the_ball(env) -> None:
     env.reset(seed=0)
     sim = env.sim
     r = sim.radius[0]
     assert sim.ball_floor == pytest.approx(sim.solver_config.tube_length + 0.03)
-    # Falling fast just above the net, and leaving through the open left side.
-    sim.solver.set_ball_state(0, (0.2, sim.ball_floor + r + 0.01), (-3.0, -3.0))
-    _, _, _, _, info = env.step(np.zeros(2))
+    # Falling fast just above the net, away from the sides.
+    sim.solver.set_ball_state(0, (0.3, sim.ball_floor + r + 0.01), (0.0, -3.0))
+    _, _, term, _, info = env.step(np.zeros(2))
     ball = sim.solver.ball(0)
+    assert not term and not info["ball_left_box"]
     assert info["ball_height"] == pytest.approx(sim.ball_floor + r, abs=1e-6)
-    assert ball["pos"][0] >= r - 1e-6 and ball["vel"][1] >= 0.0
+    assert ball["vel"][1] >= 0.0
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_ball_leaving_through_an_open_side_ends_the_episode(env, side) -> None:
+    """The seed's box: the open sides let the ball out, and that terminates (reward 0)."""
+    assert env.sim.solver_config.ball_in_box is False  # the default is the seed's box
+    env.reset(seed=0)
+    sim = env.sim
+    x, vx = (0.02, -4.0) if side == "left" else (0.98, 4.0)
+    sim.solver.set_ball_state(0, (x, 0.6), (vx, 0.0))
+    _, r, term, trunc, info = env.step(np.zeros(2))
+    assert term and not trunc and info["ball_left_box"] and not info["nonfinite"]
+    assert r == 0.0 and info["reward_height"] == 0.0
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(2))
+    _, info = env.reset(seed=0)
+    assert not info["ball_left_box"]
+    # A ball moving inward near the side stays in and keeps the episode going.
+    sim.solver.set_ball_state(0, (x, 0.6), (-vx, 0.0))
+    _, _, term, _, info = env.step(np.zeros(2))
+    assert not term and not info["ball_left_box"]
+
+
+def test_ball_walls_option_keeps_the_ball_in() -> None:
+    """``ball_walls=True`` (not the seed's box) reaches the solver as ``ball_in_box``."""
+    cfg = make_config({"ball_walls": True})
+    assert cfg.ball_walls is True
+    with pytest.raises(TypeError, match="ball_walls"):
+        make_config({"ball_walls": "yes"})
+    with pytest.raises(ValueError, match="ball_walls"):
+        make_config({"solver": {"ball_in_box": True}})

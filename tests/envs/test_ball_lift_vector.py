@@ -75,6 +75,42 @@ def test_bad_actions_and_render(venv) -> None:
     _, _, _, _, infos = venv.step(np.array([[2.0, 0.0], [0.0, 0.0], [-3.0, 3.0]]))
     assert [i["clipped_actions"] for i in infos] == [1, 0, 2]
     frame = venv.render(2)
-    assert frame.dtype == np.uint8 and frame.shape == (256, 256, 3)
+    w = venv.config.render_width
+    assert frame.dtype == np.uint8 and frame.shape == (w, w, 3)
     with pytest.raises(ValueError, match="index"):
         venv.render(3)
+
+
+def test_ball_exit_terminates_only_its_env(venv) -> None:
+    """One env's ball leaves through the open right side: that env ends, the others go on."""
+    venv.reset(seed=0)
+    venv.sim.solver.set_ball_state(1, (0.98, 0.6), (4.0, 0.0))
+    _, rew, term, trunc, infos = venv.step(np.zeros((3, 2)))
+    assert term.tolist() == [False, True, False] and not trunc.any()
+    assert [i["ball_left_box"] for i in infos] == [False, True, False]
+    assert rew[1] == 0.0 and rew[0] > 0.0
+    with pytest.raises(RuntimeError, match="env 1"):
+        venv.step(np.zeros((3, 2)))
+    venv.reset_env(1, seed=2)
+    _, _, term, _, infos = venv.step(np.zeros((3, 2)))
+    assert not term.any() and not infos[1]["ball_left_box"]
+
+
+def test_copy_env_and_snapshots_carry_task_and_steps(venv) -> None:
+    """``BallLiftSim.copy_env`` carries the task and the step count with the solver state."""
+    venv.set_task(1, OTHER)
+    venv.reset(seed=[1, 2, 3])
+    for _ in range(2):
+        venv.step(np.full((3, 2), 0.3))
+    sim = venv.sim
+    sim.copy_env(1, 2)
+    assert sim.tasks[2] == sim.tasks[1] and sim.steps[2] == sim.steps[1]
+    assert sim.target[2] == sim.target[1] and sim.n_c[2] == sim.n_c[1]
+    obs = sim.observe()
+    np.testing.assert_array_equal(obs["state"][2], obs["state"][1])
+    state = sim.get_state(1)
+    sim.set_state(0, state)
+    obs = sim.observe()
+    np.testing.assert_array_equal(obs["state"][0], obs["state"][1])
+    with pytest.raises(ValueError, match="sim/steps"):
+        sim.set_state(0, {k: v for k, v in state.items() if k != "sim/steps"})

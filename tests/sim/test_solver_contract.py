@@ -81,8 +81,9 @@ def test_batched_readers_shapes(fresh):
     assert g.shape == (E, 3, 12, 10) and g.dtype == np.float32
     counts = s.particle_counts()
     assert counts.shape == (E,) and (counts > 0).all()
-    # binned mass equals the particle mass exactly (mass per particle times count)
-    np.testing.assert_allclose(g[:, 2].sum(axis=(1, 2)), counts * s.p_mass, rtol=1e-5)
+    # binned mass equals the particles' own masses exactly
+    masses = [s.particles(e)["mass"].sum() for e in range(E)]
+    np.testing.assert_allclose(g[:, 2].sum(axis=(1, 2)), masses, rtol=1e-5)
     assert s.nonfinite().shape == (E,) and s.nonfinite().dtype == bool
     assert s.dropped_counts().shape == (E,)
     p = s.particles(1)
@@ -239,16 +240,31 @@ def test_fixed_ball_measures_jet_force(fresh):
     assert abs(b["force"][0]) < 0.2 * b["force"][1]
 
 
-def test_ball_stays_in_the_box_across_open_sides(fresh):
+def test_ball_leaves_through_an_open_side(fresh):
+    """The seed's box (``ball_in_box=False``, the default): open sides let the ball out."""
     s = fresh
+    assert s.cfg.ball_in_box is False
     s.add_ball((0.1, 0.5), 0.05, 800.0, env=0)
     s.set_ball_state(0, (0.1, 0.5), vel=(-3.0, 0.0))
-    s.run(0.8, envs=[0])
+    assert not s.ball_outside()[0]
+    s.run(0.1, envs=[0])
+    b = s.ball(0)
+    assert b["pos"][0] < 0.0 and np.isfinite(b["pos"]).all()
+    assert s.ball_outside().tolist() == [True] + [False] * (E - 1)
+    assert not s.nonfinite()[0]
+
+
+def test_ball_in_box_keeps_the_ball_in_across_open_sides(taichi_cpu):
+    s = Solver(SolverConfig(n_envs=1, max_particles=64, ball_in_box=True))
+    s.add_ball((0.1, 0.5), 0.05, 800.0, env=0)
+    s.set_ball_state(0, (0.1, 0.5), vel=(-3.0, 0.0))
+    s.run(0.8)
     b = s.ball(0)
     # rests on the (water-open) floor, pushed back from the (water-open) left side
     assert b["pos"][1] == pytest.approx(0.05, abs=1e-4)
     assert b["pos"][0] >= 0.05 - 1e-5
     assert abs(b["vel"][1]) < 1e-3
+    assert not s.ball_outside()[0]
 
 
 def test_ball_rests_on_the_net_which_water_passes(fresh):
@@ -265,5 +281,12 @@ def test_ball_rests_on_the_net_which_water_passes(fresh):
     b = s.ball(0)
     assert b["pos"][1] == pytest.approx(0.35, abs=1e-4)  # net + radius
     assert abs(b["vel"][1]) < 1e-3
+    # The net catches: a ball that lands on it sideways stops there instead of sliding.
+    s.set_ball_state(0, (0.5, 0.36), vel=(2.0, -1.0), omega=5.0)
+    s.run(0.04, envs=[0])
+    b = s.ball(0)
+    assert b["pos"][1] == pytest.approx(0.35, abs=1e-4)
+    assert abs(b["vel"][0]) < 1e-6 and abs(b["omega"]) < 1e-6
+    assert b["pos"][0] == pytest.approx(0.5, abs=0.03)
     with pytest.raises(ValueError, match="ball_floor"):
         s.set_params(0, ball_floor=-0.1)

@@ -52,3 +52,15 @@ def test_render_a_reference_controller(taichi_cpu, tmp_path: Path) -> None:
     assert Path(out["video_mp4"]).stat().st_size > 0 and len(out["returns"]) == 1
     with pytest.raises(ValueError, match="unknown"):
         render(compose([*TINY, "render.controller=nope", f"run_dir={tmp_path}"]))
+
+
+def test_render_the_mpc(taichi_cpu, tmp_path: Path) -> None:
+    """``render.controller=mpc`` builds the env with its planning envs from ``render.mpc``."""
+    over = [*TINY, "render.controller=mpc", "render.max_steps=2", "render.mpc.horizon=2"]
+    over += ["render.mpc.candidates=2", "render.mpc.elites=1", f"run_dir={tmp_path}"]
+    out = render(compose(over))
+    assert Path(out["video_mp4"]).stat().st_size > 0 and math.isfinite(out["returns"][0])
+    with pytest.raises(ValueError, match=r"render\.mpc: horizon"):
+        compose([*TINY, "render.controller=mpc", "render.mpc.horizon=0"])
+    with pytest.raises(ValueError, match="ball_lift"):
+        render(compose(["debug=default", "render.controller=mpc", f"run_dir={tmp_path}"]))
