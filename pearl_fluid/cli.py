@@ -55,8 +55,8 @@ def _guarded(fn: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any]:
     return wrapper
 
 
-def _hydra_main(fn: Callable[[DictConfig], Any]) -> Callable[[], Any]:
-    return hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")(
+def _hydra_main(fn: Callable[[DictConfig], Any], config_name: str = "config") -> Callable[[], Any]:
+    return hydra.main(config_path=str(config_dir()), config_name=config_name, version_base="1.3")(
         _guarded(fn)
     )
 
@@ -200,7 +200,9 @@ def _play(cfg: DictConfig) -> Any:
 
 train_main = _hydra_main(_train)
 test_main = _hydra_main(_test)
-render_main = _hydra_main(_render)
-play_main = _hydra_main(_play)
+# play and render default to ball_lift (conf/play.yaml, conf/render.yaml): the tube, the
+# human controls and the reference controllers exist only there.
+render_main = _hydra_main(_render, "render")
+play_main = _hydra_main(_play, "play")
 
 __all__ = ["play_main", "render_main", "resume_config", "test_main", "train_main"]

@@ -19,6 +19,7 @@ Units: times in seconds (s), everything else is a count or dimensionless unless 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -293,6 +294,20 @@ def _check(ok: bool, key: str, value: Any, allowed: str) -> None:
         raise ValueError(f"config error: {key}={value!r} is invalid; allowed: {allowed}")
 
 
+def _check_finite(node: Any, prefix: str) -> None:
+    """No setting anywhere (free-form task parameters included) may be inf or NaN: such a
+    value cannot train, and would surface much later as NaN actions that name none of it."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if key != "hydra":
+                _check_finite(value, f"{prefix}{key}.")
+    elif isinstance(node, list | tuple):
+        for i, value in enumerate(node):
+            _check_finite(value, f"{prefix[:-1]}[{i}].")
+    elif isinstance(node, float) and not math.isfinite(node):
+        _check(False, prefix[:-1], node, "a finite number")
+
+
 _FREE_FORM = ("sim.solver", "task.params", "meta_test.task_params", "play")
 
 
@@ -324,6 +339,7 @@ def validate(cfg: DictConfig) -> None:
     # `+key=value` overrides bypass Hydra's struct check; compare against the bare schema so a
     # key the schema does not declare fails here (free-form dicts such as task.params excepted).
     _check_keys(cfg, OmegaConf.structured(Config), "")
+    _check_finite(OmegaConf.to_container(cfg, resolve=True), "")
     t, tr, mt = cfg.task, cfg.train, cfg.meta_test
     _check(cfg.algo.name in ALGOS, "algo.name", cfg.algo.name, " | ".join(ALGOS))
     _check(cfg.logger.mode in LOGGER_MODES, "logger.mode", cfg.logger.mode, "|".join(LOGGER_MODES))

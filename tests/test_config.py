@@ -131,3 +131,19 @@ def test_torch_free_name_lists_match_the_rl_core() -> None:
     validate(compose(["algo.matmul_dtype=bfloat16"]))
     with pytest.raises(ValueError, match=r"algo\.matmul_dtype"):
         validate(compose(["algo.matmul_dtype=float16"]))
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("algo.reward_scale=inf", "algo.reward_scale"),
+        ("algo.policy_lr=inf", "algo.policy_lr"),
+        ("algo.qf_lr=inf", "algo.qf_lr"),
+        ("algo.kl_lambda=nan", "algo.kl_lambda"),
+        ("+task.params.action_scale=inf", "task.params.action_scale"),
+        ("+task.params.ranges.gravity=[1.0,inf]", "task.params.ranges.gravity[1]"),
+    ],
+)
+def test_non_finite_settings_are_refused_by_name(override: str, key: str) -> None:
+    with pytest.raises(ValueError, match=f"{key.replace('[', '.').replace(']', '.')}.*finite"):
+        validate(compose([override]))

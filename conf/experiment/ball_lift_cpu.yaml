@@ -4,12 +4,12 @@
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=pearl seed=0,1,2
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=sac,sac_oracle seed=0,1
 # Budget: 16 training simulators, 250-step episodes (10 s simulated, the horizon of the
-# reference-controller table in docs/results.md), 4 tasks refreshed per iteration with 250
+# reference-controller table in docs/results_history.md), 4 tasks refreshed per iteration with 250
 # prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
 # per iteration (one per env step), 60 iterations: 124k training env steps and 120k updates,
-# 62 - 81 min per run on the 2-core machine with two runs side by side (docs/results.md,
+# 62 - 81 min per run on the 2-core machine with two runs side by side (docs/results_history.md,
 # "Budget").
-# Session 5 moved two values on the study's evidence (docs/results.md, "The
+# Session 5 moved two values on the study's evidence (docs/results_history.md, "The
 # 25-iteration preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
 # 2 seeds, 1.0 learned in 3 of 3), and 2000 instead of 500 gradient steps per iteration
 # (PEARL with KL 1.0 over 3 seeds: 1065 inside the ranges against 760). Runs made before
@@ -32,7 +32,7 @@ task:
 algo:
   hidden_sizes: [128, 128]
   # Rewards of up to 11 per step give a critic loss of ~200: against it oyster's 0.1 hardly
-  # weighs (docs/results.md, "Why PEARL did not learn").
+  # weighs (docs/results_history.md, "Why PEARL did not learn").
   kl_lambda: 1.0
 encoder:
   latent_dim: 5

@@ -15,7 +15,7 @@
 4. Write ``ae_reconstruction.png`` (a held-out field: rows vx, vy, mass; columns original, AE,
    PCA: the seed's Figure 5), ``ae_curve.png`` (MSE per epoch) and ``autoencoder.json``.
 
-Usage (the numbers in docs/results.md)::
+Usage (the numbers in docs/results_history.md)::
 
     python experiments/ball_lift/autoencoder.py
 

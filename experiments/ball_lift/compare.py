@@ -1,4 +1,4 @@
-"""Compare finished BallLift meta-training runs: tables and two figures for docs/results.md.
+"""Compare finished BallLift meta-training runs: tables and two figures for docs/results_history.md.
 
 Reads each run directory's ``summary.json`` (its final meta-test on the held-out simulators:
 the **outside** group, at least one parameter outside the training ranges), the meta-tests of
@@ -64,8 +64,8 @@ COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
 #: Colours of the other variants (dashed, see ``variant_styles``), none of them in ``COLORS``.
 EXTRA_COLORS = ("tab:red", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:gray")
 #: What the variant names are relative to: the CPU preset as the study first ran it
-#: (sessions 2-4). Fixed on purpose, so that a run keeps its name in docs/results.md when the
-#: preset moves on (session 5 raised its KL weight to 1.0: its PEARL runs are ``pearl-kl1``).
+#: (sessions 2-4). Fixed on purpose, so that a run keeps its name in docs/results_history.md
+#: when the preset moves on (a KL weight of 1.0 makes its PEARL runs ``pearl-kl1``).
 REFERENCE = {"kl_lambda": 0.1, "num_train_steps_per_itr": 500, "num_iterations": 25}
 #: The budget part of a variant name; a PEARL variant is held against the baselines with it.
 BUDGET_SUFFIX = re.compile(r"(-upd\d+)?(-it\d+)?$")
@@ -224,7 +224,7 @@ def _fmt(x: float | None, spec: str = ".0f") -> str:
 
 
 def markdown_stats(stats: list[dict]) -> str:
-    """The per-algorithm, per-group rows as a Markdown table (docs/results.md)."""
+    """The per-algorithm, per-group rows as a Markdown table (docs/results_history.md)."""
     lines = [
         "| algorithm | group | seeds | before (k = 1) | after (k = K) | std over seeds | "
         "min - max | % of max | x random |",

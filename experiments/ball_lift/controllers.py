@@ -24,7 +24,7 @@ line, train and held-out task 0, one row per controller: the seed's Figures 6 to
 ``--video-steps`` steps, default 100 = 4 s, to keep the committed files small) and
 ``controllers_snapshots.png`` (rendered frames of train task 0 at 1, 3, 5 and 8 s).
 
-Usage (the numbers in docs/results.md)::
+Usage (the numbers in docs/results_history.md)::
 
     python experiments/ball_lift/controllers.py --n-tasks 6 --video
 

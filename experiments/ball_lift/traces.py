@@ -30,7 +30,7 @@ the traced episode). Written to ``--out-dir`` (default ``docs/figures/results``)
 - ``trained_traces.json``: the task, seeds, every return, time within the band, the traces,
   command, machine and wall time.
 
-Usage (the figure in docs/results.md)::
+Usage (the figure in docs/results_history.md)::
 
     python experiments/ball_lift/traces.py /work/runs/ball_lift_cpu_{pearl,sac,sac_oracle}_s0
 

@@ -71,6 +71,8 @@ def validate_batch_actions(
 
 
 def _as_float_array(x: Any, what: str) -> np.ndarray:
+    if np.iscomplexobj(x):  # numpy would drop the imaginary part with only a warning
+        raise ValueError(f"{what} must be real, got complex values {np.asarray(x).tolist()!r}")
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:

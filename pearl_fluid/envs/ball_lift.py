@@ -235,7 +235,8 @@ class BallLift(gym.Env):
 
     def render(self) -> np.ndarray:
         """RGB frame uint8 (H, W, 3): particles by speed, ball, tube, target line, HUD."""
-        return self.sim.frame(0, hud_lines(self.sim, 0, self._last_reward))
+        hud = hud_lines(self.sim, 0, self._last_reward)
+        return self.sim.frame(0, hud, style=self.config.render_style)
 
     def close(self) -> None:
         """Nothing to release (Taichi fields live as long as the runtime)."""

@@ -88,6 +88,8 @@ class BallLiftConfig:
             tilted jet can then pin the ball against a side wall.
         render_width: width of ``render()`` frames (and of the play window) in pixels; 512
             is a size a person watches, the height follows the box's aspect ratio.
+        render_style: how ``render()`` draws the fluid: ``"water"`` (a shaded body),
+            ``"speed"`` (the body coloured by speed) or ``"particles"`` (the particles).
         solver: overrides of the solver's ``SolverConfig`` (e.g. ``n_grid``, ``max_particles``,
             ``arch``); ``n_envs`` is set by the env.
     """
@@ -109,6 +111,7 @@ class BallLiftConfig:
     ball_floor: float | None = None
     ball_walls: bool = False
     render_width: int = 512
+    render_style: str = "water"
     solver: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -148,6 +151,10 @@ class BallLiftConfig:
             raise TypeError(f"ball_walls must be a bool, got {self.ball_walls!r}")
         if "ball_in_box" in self.solver:
             raise ValueError("solver.ball_in_box is set by the env; use ball_walls instead")
+        if self.render_style not in ("water", "speed", "particles"):
+            raise ValueError(
+                f"render_style={self.render_style!r} unknown; allowed 'water', 'speed', 'particles'"
+            )
         if not isinstance(self.render_width, int) or self.render_width < 16:
             raise ValueError(f"render_width must be an int >= 16, got {self.render_width!r}")
         if not isinstance(self.solver, Mapping):

@@ -118,4 +118,5 @@ class BallLiftVectorEnv(BatchedEnv):
     def render(self, i: int = 0) -> np.ndarray:
         """RGB frame uint8 (H, W, 3) of env ``i``."""
         i = self._check_index(i)
-        return self.sim.frame(i, hud_lines(self.sim, i, float(self._last_reward[i])))
+        hud = hud_lines(self.sim, i, float(self._last_reward[i]))
+        return self.sim.frame(i, hud, style=self.config.render_style)

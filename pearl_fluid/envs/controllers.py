@@ -12,7 +12,7 @@ Three baselines to compare learned policies with (as in the seed's Figures 6 to 
   the target gets the jet right under it. A second PD loop keeps the tube nearly upright, at
   a small angle ``k_lean * vx`` against the ball's horizontal velocity. Gains were tuned by
   short sweeps (150 steps) on four training tasks of task seed 1, not the evaluation tasks of
-  ``experiments/ball_lift/controllers.py``; docs/results.md compares it with the others. It
+  ``experiments/ball_lift/controllers.py``; docs/results_history.md compares it with the others. It
   keeps the ball airborne but does not hold it at the target: the ball swings between the net
   and the top of the box (about 14 % of the time within 5 cm of the target).
 

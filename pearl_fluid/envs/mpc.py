@@ -10,9 +10,10 @@ Optimiser: the cross-entropy method (CEM) over open-loop sequences of ``horizon`
 Round 1 scores the warm start (the previous best plan shifted by one step, its last action
 repeated), the PD controller in closed loop (``include_pd``: the clone runs
 ``PDController`` on its own state, and its executed actions become a sequence like the
-others), and Gaussian perturbations of the warm start; later rounds sample around the mean
-of the ``elites`` best sequences, with their spread. The first action of the best sequence
-seen in any round is executed and its sequence is the next warm start.
+others), and Gaussian perturbations of the warm start (each held for ``hold`` steps); later
+rounds sample around the mean of the ``elites`` best sequences, with their spread. The first
+action of the best sequence seen in any round is executed and its sequence is the next warm
+start.
 
 Score: the sum of the env's reward over the horizon plus a terminal value, the last reward
 continued with discount ``terminal_discount`` (``r_H * g / (1 - g)``, 19 rewards at 0.95). A
@@ -65,6 +66,10 @@ class MPCConfig:
             planning envs.
         rounds: CEM rounds per control step.
         elites: best sequences whose mean and spread seed the next round.
+        hold: perturbations are drawn once per ``hold`` steps and held (piecewise-constant
+            noise): a sequence then has ``horizon / hold`` free knots instead of
+            ``horizon``, which few candidates search far better (temporally correlated
+            noise, as iCEM's coloured noise).
         init_std: spread of the first round's perturbations (actions are in [-1, 1]).
         min_std: floor of the spread in later rounds.
         include_pd: score the PD controller in closed loop among the first round's candidates.
@@ -78,6 +83,7 @@ class MPCConfig:
     draws: int = 1
     rounds: int = 2
     elites: int = 2
+    hold: int = 1
     init_std: float = 0.5
     min_std: float = 0.05
     include_pd: bool = True
@@ -94,6 +100,7 @@ class MPCConfig:
             ("draws", 1, 64),
             ("rounds", 1, 100),
             ("elites", 1, 256),
+            ("hold", 1, 1000),
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
@@ -185,7 +192,10 @@ class MPCController:
         draw_seeds = self.rng.integers(0, 2**31 - 1, size=cfg.draws)
         best = (-math.inf, None, None)  # score, sequence, predicted rewards
         for r in range(cfg.rounds):
-            seqs = mean[None] + std[None] * self.rng.standard_normal((cfg.candidates, H, 2))
+            knots = -(-H // cfg.hold)
+            noise = self.rng.standard_normal((cfg.candidates, knots, 2))
+            noise = np.repeat(noise, cfg.hold, axis=1)[:, :H]
+            seqs = mean[None] + std[None] * noise
             seqs[0] = mean
             pd_row = 1 if (r == 0 and cfg.include_pd and cfg.candidates > 1) else None
             # float32, as the env receives an executed action: the clones then see exactly it

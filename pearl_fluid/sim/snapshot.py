@@ -3,11 +3,11 @@
 An environment's future depends on its particles (position, velocity, APIC matrix,
 deformation gradient, volume ratio, rest area, material), its ball, its tube and emitter, its
 turbulence generator (seed, draw counter and the Ornstein-Uhlenbeck state), its fault flags,
-its commanded tube accelerations and its physical parameters. All of them sit in env-indexed rows of the
-solver's fields plus a few host-side copies (the parameter dicts, the seeds, the control).
-The grid is not part of the state: every substep clears it before use, and so are the
-scratch lists of one substep (``dead``, the contact system), which are rebuilt each substep
-before they are read. Snapshots are taken between runs, when the ball update is committed.
+its commanded tube accelerations and its physical parameters. All of them sit in env-indexed
+rows of the solver's fields plus a few host-side copies (the parameter dicts, the seeds, the
+control). The grid is not part of the state: every substep clears it before use; neither are
+the scratch lists of one substep (``dead``, the contact system), rebuilt each substep before
+they are read. Snapshots are taken between runs, when the ball update is committed.
 
 - ``copy_env(src, dst)`` copies one env into another inside the device (one kernel launch,
   no host round trip for the particles), so a planner can branch the real env into clones of

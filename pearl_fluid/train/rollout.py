@@ -266,8 +266,8 @@ class AdaptationResult:
     returns: np.ndarray
     nonfinite: int
     env_steps: int
-    ball_exits: int = 0
     frames: list[np.ndarray]
+    ball_exits: int = 0
 
 
 def adapt(

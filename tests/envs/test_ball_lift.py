@@ -133,6 +133,8 @@ def test_bad_actions(env) -> None:
         env.step(np.array([np.nan, 0.0]))
     with pytest.raises(ValueError, match="NaN"):
         env.step(np.array([0.0, np.inf]))
+    with pytest.raises(ValueError, match="real"):
+        env.step(np.array([0.5 + 0.5j, 0.0]))
     before = env.clipped_action_count
     _, _, _, _, info = env.step(np.array([5.0, -2.0]))
     assert info["clipped_actions"] == 2 and env.clipped_action_count == before + 2
@@ -237,3 +239,9 @@ def test_ball_walls_option_keeps_the_ball_in() -> None:
         make_config({"ball_walls": "yes"})
     with pytest.raises(ValueError, match="ball_walls"):
         make_config({"solver": {"ball_in_box": True}})
+
+
+def test_render_style_is_a_checked_setting() -> None:
+    assert make_config({"render_style": "speed"}).render_style == "speed"
+    with pytest.raises(ValueError, match="render_style"):
+        make_config({"render_style": "oil"})

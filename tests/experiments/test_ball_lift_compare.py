@@ -1,8 +1,9 @@
-"""experiments/ball_lift/compare.py: the variant names of docs/results.md and the targets check.
+"""experiments/ball_lift/compare.py: the variant names of docs/results_history.md and the
+targets check.
 
-The names are what docs/results.md, the artefact directories and the traces are keyed by, and
-the targets check decides which baselines a PEARL variant is held against, so both are pinned
-here on small synthetic run directories (no training).
+The names are what docs/results_history.md, the artefact directories and the traces are keyed
+by, and the targets check decides which baselines a PEARL variant is held against, so both are
+pinned here on small synthetic run directories (no training).
 """
 
 from __future__ import annotations

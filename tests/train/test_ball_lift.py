@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pearl_fluid.config import compose
+from pearl_fluid.config import compose, validate
 from pearl_fluid.train import checkpoint as ck
 from pearl_fluid.train.meta_train import meta_train
 from pearl_fluid.train.render import render
@@ -61,6 +61,6 @@ def test_render_the_mpc(taichi_cpu, tmp_path: Path) -> None:
     out = render(compose(over))
     assert Path(out["video_mp4"]).stat().st_size > 0 and math.isfinite(out["returns"][0])
     with pytest.raises(ValueError, match=r"render\.mpc: horizon"):
-        compose([*TINY, "render.controller=mpc", "render.mpc.horizon=0"])
+        validate(compose([*TINY, "render.controller=mpc", "render.mpc.horizon=0"]))
     with pytest.raises(ValueError, match="ball_lift"):
         render(compose(["debug=default", "render.controller=mpc", f"run_dir={tmp_path}"]))

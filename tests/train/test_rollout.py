@@ -55,3 +55,34 @@ def test_every_exploration_trajectory_draws_a_fresh_prior_z() -> None:
 
 def test_protocol_is_reproducible_for_a_seed() -> None:
     np.testing.assert_array_equal(_adapt(2, seed=3), _adapt(2, seed=3))
+
+
+def test_a_ball_exit_ends_only_its_trajectory_and_is_counted() -> None:
+    """An env that terminates with ``info["ball_left_box"]`` (BallLift's open sides) ends its
+    trajectory with a terminal transition and is flagged; the others run their full budget."""
+    from pearl_fluid.train.rollout import run_episodes
+
+    family = PointGoalFamily()
+    env = family.make_vector_env(family.sample(3, "train", 0))
+    step = env.step
+    calls = {"n": 0}
+
+    def step_with_an_exit(actions):
+        obs, rew, term, trunc, infos = step(actions)
+        calls["n"] += 1
+        if calls["n"] == 3:  # env 1's ball leaves the box at its third step
+            term = term.copy()
+            term[1] = True
+            infos[1] = {**infos[1], "ball_left_box": True}
+            env._needs_reset[1] = True
+        return obs, rew, term, trunc, infos
+
+    env.step = step_with_an_exit
+    adapter = ObsAdapter(env.single_observation_space)
+    trajs = run_episodes(
+        env, None, adapter, None, [6, 6, 6], [0, 1, 2], random_actions=np.random.default_rng(0)
+    )
+    assert [len(t) for t in trajs] == [6, 3, 6]
+    assert trajs[1].ball_left_box and trajs[1].terminals[-1]
+    assert not trajs[0].ball_left_box and not trajs[2].ball_left_box
+    env.close()
