@@ -443,6 +443,10 @@ class Stages:
         bad = _nonfinite(x[0]) | _nonfinite(x[1]) | _nonfinite(v[0]) | _nonfinite(v[1])
         if bad | _nonfinite(w):
             self.flags[e] |= FLAG_NONFINITE
+        elif ti.max(ti.abs(v[0]), ti.abs(v[1]), ti.abs(w) * R) * dt > self.dx:
+            # A ball that crosses more than a cell per substep (or whose rim does) has left
+            # the regime the contact solve assumes: flag it like such a particle.
+            self.flags[e] |= FLAG_CFL
         self.ball_xn[e], self.ball_vn[e], self.ball_wn[e] = x, v, w
         self.ball_pending[e] = 1
 

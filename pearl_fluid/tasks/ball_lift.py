@@ -78,6 +78,20 @@ DEFAULT_RANGES: dict[str, tuple[float, float]] = {
     "viscosity": (0.0, 0.01),
 }
 NUMERIC_KEYS = tuple(DEFAULT_RANGES)
+#: What each parameter can physically be (a range must lie inside): (lowest, open at lowest).
+#: Gravity is a magnitude (it points down), so it and every size and speed are > 0.
+PHYSICAL_LOWER: dict[str, tuple[float, bool]] = {
+    "ball_radius": (0.0, True),
+    "ball_density": (0.0, True),
+    "jet_speed": (0.0, True),
+    "outlet_width": (0.0, True),
+    "turbulence_amplitude": (0.0, False),
+    "turbulence_time_scale": (0.0, True),
+    "target_height": (0.0, True),
+    "gravity": (0.0, True),
+    "sound_speed": (0.0, True),
+    "viscosity": (0.0, False),
+}
 WATER_DENSITY = 1000.0  # kg/m^3, the solver's rest density of water
 
 
@@ -143,6 +157,11 @@ class BallLiftFamily(TaskFamily):
             lo, hi = (float(v) for v in value)
             if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
                 raise ValueError(f"range {key}={value!r} must be finite (lo, hi) with lo <= hi")
+            bound, strict = PHYSICAL_LOWER[key]
+            if lo < bound or (strict and lo <= bound):
+                need = ">" if strict else ">="
+                why = " (a magnitude; it points down)" if key == "gravity" else ""
+                raise ValueError(f"range {key}={[lo, hi]}: {key} must be {need} {bound:g}{why}")
             self.ranges[key] = (lo, hi)
         for name, v, lo, hi in (
             ("test_band", test_band, 1e-6, 0.5 - 1e-6),

@@ -28,6 +28,7 @@ evaluation episode, and ``summary.json``. Every phase is timed (``time/*`` colum
 from __future__ import annotations
 
 import time
+import warnings
 from collections import defaultdict
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -204,6 +205,7 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
                 }
             )
             run.save(run_dir)
+        dropped_warned = 0
         for it in range(c.iteration, int(tr.num_iterations)):
             timers = defaultdict(float)
             sums: dict[str, float] = defaultdict(float)
@@ -239,8 +241,10 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
             if (it + 1) % tr.eval_every == 0 or it + 1 == tr.num_iterations:
                 with _timed(timers, "eval"):
                     # Train and held-out tasks in one batched call (they share num_envs).
-                    k_train, k_test = int(tr.num_eval_train_tasks), int(tr.num_eval_test_tasks)
-                    tasks = run.train_tasks[:k_train] + run.test_tasks[:k_test]
+                    # A family may have fewer tasks than asked for: split by what was taken.
+                    train = run.train_tasks[: int(tr.num_eval_train_tasks)]
+                    tasks = train + run.test_tasks[: int(tr.num_eval_test_tasks)]
+                    k_train = len(train)
                     if tasks:
                         res = run.evaluate(tasks, int(cfg.seed) * 100_003 + it, "train+test")
                         returns = np.asarray(res["returns"])
@@ -253,6 +257,15 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
                                 row[f"eval/{split}_return_prior"] = s["return_prior"]
                                 row[f"eval/{split}_return_posterior"] = s["return_posterior"]
             c.iteration = it + 1
+            if c.dropped_particles > dropped_warned:
+                # A full pool silently thins (or kills) the jet: say so, with the knob.
+                warnings.warn(
+                    f"{c.dropped_particles} particle emissions were dropped so far: the particle "
+                    "pool is too small for the jet; raise sim.solver.max_particles",
+                    RuntimeWarning,
+                    stacklevel=1,
+                )
+                dropped_warned = c.dropped_particles
             c.wall_time_s = wall_before + time.perf_counter() - t_start
             total = sum(timers.values())
             row.update(
@@ -260,6 +273,7 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
                     "eval_env_steps": c.eval_env_steps,
                     "nonfinite": c.nonfinite,
                     "ball_exits": c.ball_exits,
+                    "dropped_particles": c.dropped_particles,
                     **{f"time/{k}_s": v for k, v in timers.items()},
                     "time/iteration_s": total,
                     "time/total_s": c.wall_time_s,
@@ -351,6 +365,7 @@ def _finish(
         "grad_steps": c.grad_steps,
         "nonfinite": c.nonfinite,
         "ball_exits": c.ball_exits,
+        "dropped_particles": c.dropped_particles,
         "wall_time_s": c.wall_time_s,
         "run_dir": str(run_dir),
         "wandb_dir": str(logger.wandb_dir) if logger.wandb_dir else None,

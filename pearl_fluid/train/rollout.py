@@ -44,6 +44,8 @@ class Trajectory:
         nonfinite: the simulation went non-finite during the episode.
         ball_left_box: the episode ended because the ball left the box (BallLift's open
             sides; ``info["ball_left_box"]``).
+        dropped_particles: emissions the env's particle pool could not take during the
+            episode (``info["dropped_particles"]``; 0 for envs without a pool).
         frames: rendered RGB frames (T+1, H, W, 3) when rendering, else empty.
     """
 
@@ -57,6 +59,7 @@ class Trajectory:
     raw_next_obs: list[Any] | None = None
     nonfinite: bool = False
     ball_left_box: bool = False
+    dropped_particles: int = 0
     frames: list[np.ndarray] = field(default_factory=list)
 
     @property
@@ -157,6 +160,7 @@ def run_episodes(
     active = budget > 0
     nonfinite = np.zeros(n, dtype=bool)
     left_box = np.zeros(n, dtype=bool)
+    dropped = np.zeros(n, dtype=np.int64)  # cumulative per episode, as the env reports it
     frames: list[np.ndarray] = []
     if render_env is not None and active[render_env]:
         frames.append(env.render(render_env))
@@ -184,6 +188,7 @@ def run_episodes(
             b["terminals"].append(bool(terminated[i]))
             nonfinite[i] |= bool(infos[i].get("nonfinite", False))
             left_box[i] |= bool(infos[i].get("ball_left_box", False))
+            dropped[i] = max(dropped[i], int(infos[i].get("dropped_particles", 0)))
         if render_env is not None and active[render_env]:
             frames.append(env.render(render_env))
         done = terminated | truncated | (t >= budget)
@@ -212,6 +217,7 @@ def run_episodes(
                 raw_next_obs=None if encode else [r[1] for r in b["raw"]],
                 nonfinite=bool(nonfinite[i]),
                 ball_left_box=bool(left_box[i]),
+                dropped_particles=int(dropped[i]),
                 frames=frames if i == render_env else [],
             )
         )

@@ -43,6 +43,7 @@ class Counters:
     grad_steps: int = 0  # gradient steps of the agent
     nonfinite: int = 0  # trajectories whose simulation went non-finite
     ball_exits: int = 0  # trajectories that ended with the ball out of the box (BallLift)
+    dropped_particles: int = 0  # emissions lost to full particle pools while collecting
     initial_done: bool = False  # phase 0 finished
     wall_time_s: float = 0.0  # seconds of wall time over all sessions of this run
     run_id: str = ""  # wandb run id (kept across resumes)
@@ -164,6 +165,7 @@ class TrainingRun:
                     returns.append(tr.ret)
                     self.counters.nonfinite += int(tr.nonfinite)
                     self.counters.ball_exits += int(tr.ball_left_box)
+                    self.counters.dropped_particles += int(tr.dropped_particles)
                     if keep_fields:
                         kept.append((ids[i], tr))
                     else:

@@ -290,3 +290,13 @@ def test_ball_rests_on_the_net_which_water_passes(fresh):
     assert b["pos"][0] == pytest.approx(0.5, abs=0.03)
     with pytest.raises(ValueError, match="ball_floor"):
         s.set_params(0, ball_floor=-0.1)
+
+
+@pytest.mark.parametrize("vel", [(1e30, 1e30), (1e3, 0.0)])
+def test_an_absurd_ball_velocity_is_a_fault(fresh, vel):
+    s = fresh
+    s.add_ball((0.5, 0.5), 0.05, 800.0, env=1)
+    s.set_ball_state(1, (0.5, 0.5), vel=vel)
+    s.run(0.01, envs=[1])
+    assert s.fault_flags()[1] & 2 and s.nonfinite()[1]  # CFL fault, the env frozen
+    assert not s.nonfinite()[0]

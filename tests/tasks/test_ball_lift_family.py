@@ -95,3 +95,19 @@ def test_feasibility_confirmed_by_simulation(family, taichi_cpu) -> None:
     mean_force = np.mean(forces, axis=0)
     weights = np.array([ball_weight(t) for t in tasks])
     assert (mean_force > weights).all(), (mean_force, weights)
+
+
+@pytest.mark.parametrize(
+    ("ranges", "match"),
+    [
+        ({"gravity": [0.0, 0.0]}, r"gravity must be > 0 \(a magnitude"),
+        ({"gravity": [-10.0, -9.0]}, r"gravity must be > 0"),
+        ({"ball_radius": [0.0, 0.05]}, r"ball_radius must be > 0"),
+        ({"turbulence_amplitude": [-0.1, 0.1]}, r"turbulence_amplitude must be >= 0"),
+    ],
+)
+def test_degenerate_or_impossible_ranges_name_the_cause(ranges, match) -> None:
+    from pearl_fluid.tasks.ball_lift import BallLiftFamily
+
+    with pytest.raises(ValueError, match=match):
+        BallLiftFamily(ranges=ranges)

@@ -64,3 +64,11 @@ def test_render_the_mpc(taichi_cpu, tmp_path: Path) -> None:
         validate(compose([*TINY, "render.controller=mpc", "render.mpc.horizon=0"]))
     with pytest.raises(ValueError, match="ball_lift"):
         render(compose(["debug=default", "render.controller=mpc", f"run_dir={tmp_path}"]))
+
+
+def test_a_starved_particle_pool_is_reported(taichi_cpu, tmp_path: Path) -> None:
+    """With a pool far too small for the jet, the run warns and summary.json counts the loss."""
+    over = [*TINY, "train.num_iterations=1", "+sim.solver.max_particles=64"]
+    with pytest.warns(RuntimeWarning, match="max_particles"):
+        summary = meta_train(compose([*over, f"run_dir={tmp_path / 'run'}"]))
+    assert summary["dropped_particles"] > 0

@@ -222,3 +222,17 @@ def test_resume_accepts_settings_added_after_the_run_at_their_default() -> None:
     cfg.encoder.precision_rank = 2
     with pytest.raises(ck.CheckpointError, match=r"encoder\.precision_rank"):
         check_resume({"config": yaml.safe_dump(saved), "path": "old"}, cfg)
+
+
+def test_evaluation_splits_by_the_tasks_taken(tmp_path: Path) -> None:
+    """Asking for more train-task evaluations than the family has tasks must not mix held-out
+    returns into ``eval/train_*`` (nor drop ``eval/test_*``)."""
+    run = tmp_path / "run"
+    meta_train(
+        _cfg(
+            run, "task.num_train_tasks=2", "train.num_eval_train_tasks=5", "train.num_iterations=1"
+        )
+    )
+    row = read_metrics(run / "metrics.csv")[-1]
+    assert row["eval/train_return_posterior"] is not None
+    assert row["eval/test_return_posterior"] is not None
