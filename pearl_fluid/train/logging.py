@@ -80,6 +80,64 @@ def read_metrics(path: str | Path) -> list[dict[str, Any]]:
     return rows
 
 
+LOCK = ".lock"
+
+
+class RunDirLock:
+    """One trainer per run directory: ``run_dir/.lock`` holds the owner's PID.
+
+    A second trainer on the same directory is refused (naming the PID) before it writes
+    anything, so the first one's run stays whole. A lock whose process no longer exists (a
+    killed run) is stale and taken over.
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        self.path = Path(run_dir) / LOCK
+        self.held = False
+
+    def acquire(self) -> RunDirLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                pid = _lock_owner(self.path)
+                if pid is not None and pid != os.getpid() and _alive(pid):
+                    raise RuntimeError(
+                        f"run directory {self.path.parent} is in use by another trainer "
+                        f"(PID {pid}, {self.path}); wait for it or choose another run_dir"
+                    ) from None
+                self.path.unlink(missing_ok=True)  # stale: its process is gone
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()}\n")
+            self.held = True
+            return self
+        raise RuntimeError(f"could not take the run-directory lock {self.path}")
+
+    def release(self) -> None:
+        if self.held:
+            self.path.unlink(missing_ok=True)
+            self.held = False
+
+
+def _lock_owner(path: Path) -> int | None:
+    try:
+        return int(path.read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
 class RunLogger:
     """All metric sinks of one run.
 

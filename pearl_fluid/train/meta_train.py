@@ -43,7 +43,7 @@ from omegaconf import DictConfig, OmegaConf
 from pearl_fluid.config import Config, to_yaml, validate
 from pearl_fluid.train import checkpoint as ckpt_io
 from pearl_fluid.train.factories import init_runtime
-from pearl_fluid.train.logging import RunLogger, write_json
+from pearl_fluid.train.logging import RunDirLock, RunLogger, write_json
 from pearl_fluid.train.meta_test import summarize_returns, write_task_rows
 from pearl_fluid.train.plots import adaptation_curve, learning_curve, write_video
 from pearl_fluid.train.run import TrainingRun
@@ -152,13 +152,31 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
     """
     validate(cfg)
     run_dir = resolve_run_dir(cfg)
+    lock = RunDirLock(run_dir).acquire()
+    try:
+        return _meta_train(cfg, run_dir)
+    finally:
+        lock.release()
+
+
+def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     state = None
-    if cfg.train.resume:
+    checkpointed = (run_dir / "checkpoints" / ckpt_io.LAST).is_file()
+    if cfg.train.resume and (checkpointed or not (run_dir / "metrics.csv").exists()):
         state = ckpt_io.load_checkpoint(ckpt_io.resolve_checkpoint(run_dir, ckpt_io.LAST))
         check_resume(state, cfg)
+    elif cfg.train.resume:
+        # Stopped before its first checkpoint: nothing learned can be restored, so the run
+        # starts again; its earlier rows are kept beside the new ones, not overwritten.
+        kept = run_dir / f"metrics.before-first-checkpoint.{int(time.time())}.csv"
+        (run_dir / "metrics.csv").rename(kept)
+        print(
+            f"[pearl-fluid] {run_dir} has no checkpoint yet: starting it again ({kept.name} kept)"
+        )
     elif (run_dir / "checkpoints").exists() or (run_dir / "metrics.csv").exists():
+        hint = "" if checkpointed else " (it stopped before its first checkpoint)"
         raise ValueError(
-            f"run directory {run_dir} already holds a run; continue it with "
+            f"run directory {run_dir} already holds a run{hint}; continue it with "
             f"train.resume={run_dir} or choose another run_dir"
         )
     t_start = time.perf_counter()

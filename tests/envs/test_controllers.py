@@ -54,7 +54,7 @@ def test_pd_controller_signs() -> None:
 
 
 def test_controllers_run_on_ball_lift(env, tmp_path: Path) -> None:
-    assert set(CONTROLLERS) == {"random", "constant", "pd"}
+    assert set(CONTROLLERS) == {"random", "constant", "pd", "mpc"}
     for name, kwargs in (("random", {}), ("pd", {}), ("constant", {"action": (0.3, -0.2)})):
         res = run_controller(name, env, episodes=2, seed=1, max_steps=3, **kwargs)
         assert len(res["returns"]) == 2 and np.isfinite(res["returns"]).all()

@@ -236,3 +236,33 @@ def test_evaluation_splits_by_the_tasks_taken(tmp_path: Path) -> None:
     row = read_metrics(run / "metrics.csv")[-1]
     assert row["eval/train_return_posterior"] is not None
     assert row["eval/test_return_posterior"] is not None
+
+
+def test_a_second_trainer_on_a_run_dir_is_refused_and_a_stale_lock_taken_over(
+    tmp_path: Path,
+) -> None:
+    import os
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / ".lock").write_text(f"{os.getppid()}\n")  # a live process owns the directory
+    with pytest.raises(RuntimeError, match=f"in use by another trainer \\(PID {os.getppid()}"):
+        meta_train(_cfg(run, "train.num_iterations=1"))
+    assert sorted(p.name for p in run.iterdir()) == [".lock"]  # nothing written
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (run / ".lock").write_text(f"{dead.pid}\n")  # its process is gone: stale
+    meta_train(_cfg(run, "train.num_iterations=1"))
+    assert (run / "summary.json").is_file() and not (run / ".lock").exists()
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.csv").write_text("iteration,env_steps\n0,160\n")  # killed after phase 0
+    with pytest.raises(ValueError, match=r"before its first checkpoint.*train\.resume"):
+        meta_train(_cfg(run, "train.num_iterations=1"))
+    summary = meta_train(_cfg(run, "train.num_iterations=1", f"train.resume={run}"))
+    assert summary["iterations"] == 1 and (run / "checkpoints" / "last.pt").is_file()
+    kept = list(run.glob("metrics.before-first-checkpoint.*.csv"))
+    assert len(kept) == 1 and kept[0].read_text().startswith("iteration,env_steps")
