@@ -145,7 +145,9 @@ def run_mpc(args: argparse.Namespace, part: str, tasks: list, splits: list) -> N
     done = json.loads(out.read_text()) if out.exists() else {}
     env = make_mpc_env(tasks[0], {"max_episode_steps": args.steps}, cfg)
     mpc = MPCController(env, config=cfg)
-    for i, task in enumerate(tasks):
+    order = range(len(tasks)) if args.tasks is None else args.tasks
+    for i in order:
+        task = tasks[i]
         if f"{part}/{i}" in done:
             continue
         env.set_task(task)
@@ -300,12 +302,17 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--rounds", type=int, default=1, help="MPC: CEM rounds")
     p.add_argument("--elites", type=int, default=2, help="MPC: CEM elites")
     p.add_argument("--video", action="store_true", help="MPC: MP4 of train task 0")
+    p.add_argument(
+        "--tasks", type=int, nargs="+", default=None, help="MPC: these task indices, in order"
+    )
     p.add_argument("--out-dir", default="outputs/ceilings", help="per-episode records")
     p.add_argument("--figures", default="docs/figures/results/ceilings")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
     if args.n_tasks < 1 or args.steps < 1 or not args.band > 0:
         p.error("--n-tasks and --steps must be >= 1 and --band > 0")
+    if args.tasks is not None and not all(0 <= i < 2 * args.n_tasks for i in args.tasks):
+        p.error(f"--tasks must be indices in [0, {2 * args.n_tasks - 1}] (train tasks first)")
     Path(args.out_dir).mkdir(parents=True, exist_ok=True)
     Path(args.figures).mkdir(parents=True, exist_ok=True)
     init_taichi("cpu", args.threads)
