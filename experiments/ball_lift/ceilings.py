@@ -140,6 +140,7 @@ def run_mpc(args: argparse.Namespace, part: str, tasks: list, splits: list) -> N
         draws=args.draws if mode == "fair" else 1,
         rounds=args.rounds,
         elites=args.elites,
+        hold=args.hold,
     )
     out = Path(args.out_dir) / f"{part}.json"
     done = json.loads(out.read_text()) if out.exists() else {}
@@ -301,6 +302,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--draws", type=int, default=2, help="MPC fair: turbulence draws")
     p.add_argument("--rounds", type=int, default=1, help="MPC: CEM rounds")
     p.add_argument("--elites", type=int, default=2, help="MPC: CEM elites")
+    p.add_argument("--hold", type=int, default=1, help="MPC: steps each perturbation is held")
     p.add_argument("--video", action="store_true", help="MPC: MP4 of train task 0")
     p.add_argument(
         "--tasks", type=int, nargs="+", default=None, help="MPC: these task indices, in order"
