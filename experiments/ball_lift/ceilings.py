@@ -13,9 +13,9 @@ The controllers:
 
 Columns, each under the project's reward (height tolerance 0.1 m) and under the seed's (height
 tolerance = the largest reachable error; the velocity term is the same in both): return and %
-of the maximum ``(w_c + w_v) * steps``; % of the time the ball centre is within ``--band`` of
-the target; % of episodes in which the ball leaves the box; mean |height error| (m, over the
-steps the ball is in the box).
+of the maximum ``(w_c + w_v) * steps``; % of the ``--steps`` steps with the ball centre within
+``--band`` of the target (steps lost to an early exit count as outside); % of episodes in
+which the ball leaves the box; mean |height error| (m, over the steps the ball is in the box).
 
 The work is split in parts so that two processes share the 2-core machine, and every episode
 is written as soon as it ends (a rerun skips the episodes already in ``--out-dir``)::
@@ -190,7 +190,7 @@ def summarise(records: dict[str, dict], max_return: float) -> list[dict]:
                     "share": float(get("return").mean() / max_return),
                     "return_seed": float(get("return_seed").mean()),
                     "share_seed": float(get("return_seed").mean() / max_return),
-                    "band": float(get("band_fraction").mean()),
+                    "band": float(get("band_fraction_of_horizon").mean()),
                     "left_box": float(get("left_box").mean()),
                     "mean_abs_error": float(np.nanmean(get("mean_abs_error"))),
                     "wall_s": float(get("wall_s").mean()),
