@@ -272,7 +272,9 @@ def report(args: argparse.Namespace, family: Any, tasks: list) -> dict:
     figures = Path(args.figures)
     png = plot_traces(records, tasks, figures / "ceilings_height.png", cfg.control_period)
     payload = {
-        "command": "python experiments/ball_lift/ceilings.py " + " ".join(sys.argv[1:]),
+        # the parts' commands, without the machine's paths (--out-dir / --figures)
+        "command": "python experiments/ball_lift/ceilings.py --part "
+        + "{baselines,mpc_oracle,mpc_fair,report}",
         "machine": machine(),
         "args": {k: v for k, v in vars(args).items() if k not in ("out_dir", "figures")},
         "max_return": max_return,
