@@ -224,6 +224,7 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             )
             run.save(run_dir)
         dropped_warned = 0
+        last_saved = c.iteration  # resumed runs start from a checkpoint; fresh ones from phase 0
         for it in range(c.iteration, int(tr.num_iterations)):
             timers = defaultdict(float)
             sums: dict[str, float] = defaultdict(float)
@@ -246,6 +247,15 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                     for k, v in run.train_step().items():
                         sums[k] += v
                     c.grad_steps += 1
+            bad = sorted(k for k, v in sums.items() if not np.isfinite(v))
+            if bad:
+                # A non-finite loss poisons every network it reaches; the weights are not
+                # saved, so the last checkpoint stays the last trustworthy state.
+                raise FloatingPointError(
+                    f"non-finite {', '.join(bad)} at iteration {it + 1}: training cannot go on "
+                    f"(check algo.reward_scale and the learning rates); the last checkpoint in "
+                    f"{run_dir / 'checkpoints'} (iteration {last_saved}) is intact"
+                )
             n_upd = max(1, c.grad_steps - grads_before)
             row: dict[str, Any] = {
                 "iteration": it + 1,
@@ -309,6 +319,7 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             # Phase 4: checkpoint (atomic), so a kill loses at most the iterations since.
             if c.iteration % tr.checkpoint_every == 0 or c.iteration == tr.num_iterations:
                 run.save(run_dir)
+                last_saved = c.iteration
         summary = _finish(run, run_dir, logger, t_start, wall_before)
     finally:
         logger.close()

@@ -266,3 +266,10 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_pat
     assert summary["iterations"] == 1 and (run / "checkpoints" / "last.pt").is_file()
     kept = list(run.glob("metrics.before-first-checkpoint.*.csv"))
     assert len(kept) == 1 and kept[0].read_text().startswith("iteration,env_steps")
+
+
+def test_a_non_finite_loss_stops_the_run_by_name_and_keeps_the_checkpoint(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    with pytest.raises(FloatingPointError, match=r"non-finite losses/\w+.*checkpoint"):
+        meta_train(_cfg(run, "algo.reward_scale=1e30"))
+    assert ck.load_checkpoint(run)["state"]["iteration"] == 0  # phase 0's save, intact
