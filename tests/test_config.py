@@ -147,3 +147,15 @@ def test_torch_free_name_lists_match_the_rl_core() -> None:
 def test_non_finite_settings_are_refused_by_name(override: str, key: str) -> None:
     with pytest.raises(ValueError, match=f"{key.replace('[', '.').replace(']', '.')}.*finite"):
         validate(compose([override]))
+
+
+@pytest.mark.parametrize("name", ["play", "render"])
+def test_play_and_render_default_to_the_fluid_task(name: str) -> None:
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+        cfg = hydra_compose(config_name=name)
+        assert cfg.task.name == "ball_lift"
+        assert hydra_compose(config_name=name, overrides=["task=point_goal"]).task.name == (
+            "point_goal"
+        )
+    GlobalHydra.instance().clear()
