@@ -52,9 +52,8 @@ class SolverConfig:
         particles_per_cell: particles per cell along each axis when seeding and emitting.
         ball_in_box: the ball stays in the box on every side, open ones included (they are
             walls for the ball, slip; open to the water only). False (default, the seed's
-            box): an open side lets the ball out as it lets the water out; the solver keeps
-            integrating it (outside the grid it feels gravity only) and ``ball_outside``
-            says which balls have left.
+            box): an open side lets the ball out as it lets the water out; a ball that has
+            left stays where it crossed, at rest, and ``ball_outside`` says which have.
         tube_length: length of the kinematic nozzle in m.
         tube_wall: wall thickness of the nozzle in m (its width is outlet + 2 walls).
         jet_speed, outlet_width, turbulence_amplitude, turbulence_time_scale,

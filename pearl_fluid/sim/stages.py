@@ -447,6 +447,11 @@ class Stages:
             # A ball that crosses more than a cell per substep (or whose rim does) has left
             # the regime the contact solve assumes: flag it like such a particle.
             self.flags[e] |= FLAG_CFL
+        # A ball whose centre has left by an open side is out of the simulation: it stays
+        # where it crossed, at rest (falling on forever would only overflow).
+        if x[0] < 0.0 or x[0] > self.width or x[1] < 0.0 or x[1] > self.height:
+            v = vec2(0.0, 0.0)
+            w = 0.0
         self.ball_xn[e], self.ball_vn[e], self.ball_wn[e] = x, v, w
         self.ball_pending[e] = 1
 

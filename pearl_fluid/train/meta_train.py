@@ -152,6 +152,8 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
     """
     validate(cfg)
     run_dir = resolve_run_dir(cfg)
+    if cfg.train.resume and not run_dir.is_dir():
+        ckpt_io.resolve_checkpoint(run_dir, ckpt_io.LAST)  # raises: nothing to resume there
     lock = RunDirLock(run_dir).acquire()
     try:
         return _meta_train(cfg, run_dir)
