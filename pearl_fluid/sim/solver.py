@@ -145,14 +145,8 @@ class Solver(Stages, Readers, Snapshots):
         # joint limits checked against the final set (E and nu may arrive together)
         validate_param(self.cfg, "jelly_youngs_modulus", new["jelly_youngs_modulus"], new)
         if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-                raise TypeError(f"seed must be an int, got {type(seed).__name__}")
-            if not 0 <= int(seed) < 2**32:
-                raise ValueError(f"seed={seed} out of range; allowed [0, 2**32 - 1]")
-            self._seeds[e] = int(seed)
-            self.seed[e] = int(seed)
-            self.counter[e] = 0
-            self.ou[e] = (0.0, 0.0)
+            self.reseed_turbulence(e, seed)
+            self.ou[e] = (0.0, 0.0)  # a restarted stream starts from a calm outlet
         self._params[e] = new
         self._encode(e)
         self._dirty = True
