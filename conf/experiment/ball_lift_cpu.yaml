@@ -4,21 +4,16 @@
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=pearl seed=0,1,2
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=sac,sac_oracle seed=0,1
 # Budget: 16 training simulators, 250-step episodes (10 s simulated, the horizon of the
-# reference-controller table in docs/results_history.md), 4 tasks refreshed per iteration with 250
-# prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
+# reference-controller table in docs/results_history.md), 4 tasks refreshed per iteration with
+# 250 prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
 # per iteration (one per env step), 60 iterations: 124k training env steps and 120k updates,
-# 62 - 81 min per run on the 2-core machine with two runs side by side (docs/results_history.md,
-# "Budget").
-# Session 5 moved two values on the study's evidence (docs/results_history.md, "The
-# 25-iteration preset"): KL weight 1.0 (the algorithm default 0.1 left PEARL at the resting ball in 2 of
-# 2 seeds, 1.0 learned in 3 of 3), and 2000 instead of 500 gradient steps per iteration
-# (PEARL with KL 1.0 over 3 seeds: 1065 inside the ranges against 760). Runs made before
-# carry `algo.kl_lambda: 0.1` or `train.num_train_steps_per_itr: 500` in their config.yaml,
-# and compare.py names them by it. Session 7 raised the budget from 25 to 60 iterations: 7
-# runs of 60 iterations (PEARL 3 seeds, `sac` 2, `sac_oracle` 2) took 62 - 81 min, and PEARL
-# went from 1065 to 1520 inside the ranges, above `sac` (1283) by more than the seed spread.
-# `train.num_iterations=25` reproduces the sessions 5 - 6 runs (resume is exact, so a
-# 60-iteration run passes through the same state at iteration 25).
+# 62 - 81 min per run on the 2-core machine with two runs side by side
+# (docs/results_history.md, "Budget").
+# KL weight 1.0 and one gradient step per collected env step are the values the study chose
+# (docs/results_history.md, "The 25-iteration preset"); compare.py names runs made with other
+# values by them. `train.num_iterations=25` gives the 25-iteration preset (resume is exact, so
+# a 60-iteration run passes through the same state at iteration 25). How the values were
+# reached is in CHANGELOG.md.
 defaults:
   - override /task: ball_lift
   - override /algo: pearl
@@ -46,7 +41,7 @@ logger:
   mode: offline
   video: true
 train:
-  num_iterations: 60  # the 90-minute budget; 25 (sessions 5 - 6) left every curve rising
+  num_iterations: 60  # the 90-minute budget; at 25 every curve was still rising
   num_initial_steps: 250  # one prior-z episode per training simulator
   num_tasks_sample: 4
   num_steps_prior: 250

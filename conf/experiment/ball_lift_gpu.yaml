@@ -21,7 +21,7 @@ task:
   max_episode_steps: 1000  # 40 s simulated, as in the seed
 algo:
   hidden_sizes: [300, 300, 300]
-  kl_lambda: 1.0  # as the CPU preset (session 5: 3 of 3 seeds learned there, 0 of 2 at 0.1)
+  kl_lambda: 1.0  # as the CPU preset (there 3 of 3 seeds learned, 0 of 2 at 0.1)
 encoder:
   latent_dim: 5
   hidden_sizes: [200, 200, 200]

@@ -1,6 +1,6 @@
 seed: 0
 device: cpu
-run_dir: /work/runs/ball_lift_cpu_utd2000_pearl_state_s0
+run_dir: runs/ball_lift_cpu_utd2000_pearl_state_s0
 checkpoint: null
 sim:
   arch: cpu

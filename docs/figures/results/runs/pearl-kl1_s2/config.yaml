@@ -1,6 +1,6 @@
 seed: 2
 device: cpu
-run_dir: /work/runs/ball_lift_cpu_pearl_fix_kl1_s2
+run_dir: runs/ball_lift_cpu_pearl_fix_kl1_s2
 checkpoint: null
 sim:
   arch: cpu

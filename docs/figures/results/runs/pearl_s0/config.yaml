@@ -1,6 +1,6 @@
 seed: 0
 device: cpu
-run_dir: /work/runs/ball_lift_cpu_pearl_fix_s0
+run_dir: runs/ball_lift_cpu_pearl_fix_s0
 checkpoint: null
 sim:
   arch: cpu

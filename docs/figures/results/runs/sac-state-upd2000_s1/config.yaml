@@ -1,6 +1,6 @@
 seed: 1
 device: cpu
-run_dir: /work/runs/ball_lift_cpu_utd2000_sac_state_s1
+run_dir: runs/ball_lift_cpu_utd2000_sac_state_s1
 checkpoint: null
 sim:
   arch: cpu

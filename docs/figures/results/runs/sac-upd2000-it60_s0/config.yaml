@@ -1,6 +1,6 @@
 seed: 0
 device: cpu
-run_dir: /work/runs/ball_lift_cpu_utd2000_sac_s0
+run_dir: runs/ball_lift_cpu_utd2000_sac_s0
 checkpoint: null
 sim:
   arch: cpu
@@ -92,7 +92,7 @@ train:
   num_exp_traj_eval: 1
   num_eval_episodes: 2
   checkpoint_every: 5
-  resume: /work/runs/ball_lift_cpu60_utd2000_sac_s0
+  resume: runs/ball_lift_cpu60_utd2000_sac_s0
   torch_threads: 1
 meta_test:
   split: test
