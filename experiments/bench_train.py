@@ -1,0 +1,249 @@
+"""Benchmark: PEARL meta-updates per second, the working tree against a git revision.
+
+One update is what the trainer's ``train_step`` does (``pearl_fluid/train/run.py``): draw
+``meta_batch`` task ids, sample an RL batch from the RL buffer and a context from the encoder
+buffer of those tasks, and call ``PEARLAgent.update`` (all losses, one backward, Adam, Polyak).
+The sizes are those of the BallLift CPU preset (``conf/experiment/ball_lift_cpu.yaml``, read
+from the working tree): 128 x 128 policy, critics and context encoder, latent 5, meta-batch
+8 tasks x 128 transitions, context 64 transitions with next observations, KL weight 1, 16
+training tasks with 10,000-transition rings, and the preset's adapted observation of 27
+features (11 of ball and tube state + a 16-dim field code).
+
+Each side (the working tree and ``--rev``, checked out once as a detached worktree under
+``/tmp/bench-rev-<rev>``) runs in its own worker subprocess whose ``PYTHONPATH`` is that side's
+source tree. A worker builds the agent and both buffers, fills them with the same synthetic
+transitions (seeded NumPy: 4,000 RL transitions and 250 encoder transitions per task, about
+the buffers' state half-way through a preset run), warms up, and then times blocks of updates
+on command over its stdin / stdout pipes. The parent alternates the blocks between the sides
+(the order flips every round), so a change in machine load hits both alike, and prints the
+median over rounds of updates/s by wall clock and by the worker thread's CPU time (which does
+not count time the thread sat descheduled behind other processes), and their ratio.
+
+Every worker runs torch on one thread. Absolute rates depend on the machine and its load;
+compare the ratio of the same run.
+
+Usage:
+    python experiments/bench_train.py                      # against 7a214ec
+    python experiments/bench_train.py --rev HEAD~3 --rounds 30 --block 50
+    python experiments/bench_train.py --quick              # 6 rounds of 20 updates
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PRESET = ROOT / "conf" / "experiment" / "ball_lift_cpu.yaml"
+OBS_DIM = 27  # BallLift state (11) + the preset's auto-encoder code (ae.latent_dim 16)
+ACTION_DIM = 2
+RL_FILL = 4000  # RL transitions per task in the synthetic buffers
+ENC_FILL = 250  # encoder-buffer transitions per task (one prior-z episode)
+WARMUP = 30  # untimed updates per worker before the first block
+
+
+# ------------------------------------------------------------------------------------ worker
+def preset_sizes() -> dict:
+    """The learner's sizes from the preset (the working tree's YAML), as plain values."""
+    import yaml
+
+    cfg = yaml.safe_load(PRESET.read_text())
+    algo, enc, train, task = cfg["algo"], cfg["encoder"], cfg["train"], cfg["task"]
+    return {
+        "hidden_sizes": [int(h) for h in algo["hidden_sizes"]],
+        "kl_lambda": float(algo["kl_lambda"]),
+        "latent_dim": int(enc["latent_dim"]),
+        "encoder_hidden_sizes": [int(h) for h in enc["hidden_sizes"]],
+        "use_next_obs_in_context": bool(enc["use_next_obs_in_context"]),
+        "meta_batch": int(train["meta_batch"]),
+        "batch_size": int(train["batch_size"]),
+        "embedding_batch_size": int(train["embedding_batch_size"]),
+        "capacity": int(train["replay_buffer_size"]),
+        "num_tasks": int(task["num_train_tasks"]),
+    }
+
+
+def build(sizes: dict, seed: int):
+    """The agent and buffers of whatever ``pearl_fluid`` is importable, filled with synthetic
+    transitions; returns a function doing one trainer update."""
+    import numpy as np
+
+    from pearl_fluid.algos.pearl import AgentConfig, PEARLAgent
+    from pearl_fluid.data.buffer import MultiTaskReplayBuffer
+
+    s = sizes
+    cfg = AgentConfig(
+        latent_dim=s["latent_dim"],
+        hidden_sizes=tuple(s["hidden_sizes"]),
+        encoder_hidden_sizes=tuple(s["encoder_hidden_sizes"]),
+        kl_lambda=s["kl_lambda"],
+        use_next_obs_in_context=s["use_next_obs_in_context"],
+        seed=seed,
+    )
+    agent = PEARLAgent(OBS_DIM, ACTION_DIM, cfg)
+    rl = MultiTaskReplayBuffer(s["num_tasks"], OBS_DIM, ACTION_DIM, s["capacity"])
+    enc = MultiTaskReplayBuffer(s["num_tasks"], OBS_DIM, ACTION_DIM, s["capacity"])
+    data = np.random.default_rng(seed)
+    for buf, n in ((rl, RL_FILL), (enc, ENC_FILL)):
+        for task in range(s["num_tasks"]):
+            obs = data.normal(size=(n + 1, OBS_DIM)).astype(np.float32)
+            buf.add(
+                task,
+                obs[:-1],
+                data.uniform(-1, 1, size=(n, ACTION_DIM)).astype(np.float32),
+                data.uniform(0, 11, size=n).astype(np.float32),
+                obs[1:],
+                data.random(n) < 0.004,
+            )
+    gen = np.random.default_rng(seed + 1)
+
+    def train_step() -> None:  # as pearl_fluid.train.run.Run.train_step
+        ids = gen.integers(0, s["num_tasks"], size=s["meta_batch"]).tolist()
+        batch = rl.sample(ids, s["batch_size"], gen, device="cpu")
+        context = enc.sample_context(
+            ids,
+            s["embedding_batch_size"],
+            gen,
+            device="cpu",
+            include_next_obs=s["use_next_obs_in_context"],
+        )
+        agent.update(batch, context)
+
+    return train_step
+
+
+def worker(sizes: dict, seed: int) -> None:
+    """Build the learner, then serve timing requests.
+
+    Protocol (one JSON object per line): the worker first writes ``{"ready": ..., "source":
+    path}``; each request ``{"n": N}`` on stdin is answered with ``{"wall": s, "cpu": s}``
+    for N updates; an empty line ends the worker.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    import pearl_fluid
+
+    train_step = build(sizes, seed)
+    for _ in range(WARMUP):
+        train_step()
+    print(json.dumps({"ready": True, "source": str(Path(pearl_fluid.__file__).parent)}), flush=True)
+    for line in sys.stdin:
+        if not line.strip():
+            break
+        n = int(json.loads(line)["n"])
+        t0, c0 = time.perf_counter(), time.thread_time()
+        for _ in range(n):
+            train_step()
+        wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+        print(json.dumps({"wall": wall, "cpu": cpu}), flush=True)
+
+
+# ------------------------------------------------------------------------------------ parent
+def checkout(rev: str) -> tuple[Path, str]:
+    """A detached worktree of ``rev`` under /tmp (reused when it exists); (path, short sha)."""
+    sha = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--short", f"{rev}^{{commit}}"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    path = Path(f"/tmp/bench-rev-{sha}")
+    if not (path / "pearl_fluid").is_dir():
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
+            check=True,
+            capture_output=True,
+        )
+    return path, sha
+
+
+class Side:
+    """One worker process running the learner of the source tree at ``root``."""
+
+    def __init__(self, name: str, root: Path, sizes: dict, seed: int) -> None:
+        self.name = name
+        env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(sizes)]
+        self.proc = subprocess.Popen(
+            [*cmd, "--seed", str(seed)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+            cwd="/tmp",
+        )
+        hello = json.loads(self.proc.stdout.readline())
+        self.source = hello["source"]
+        if Path(self.source).resolve() != (root / "pearl_fluid").resolve():
+            raise RuntimeError(f"{name}: worker imported {self.source}, not {root}/pearl_fluid")
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+
+    def block(self, n: int) -> None:
+        self.proc.stdin.write(json.dumps({"n": n}) + "\n")
+        self.proc.stdin.flush()
+        out = json.loads(self.proc.stdout.readline())
+        self.wall.append(n / out["wall"])
+        self.cpu.append(n / max(out["cpu"], 1e-9))
+
+    def close(self) -> None:
+        self.proc.stdin.write("\n")
+        self.proc.stdin.flush()
+        self.proc.wait(timeout=60)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rev", default="7a214ec", help="git revision to compare against")
+    parser.add_argument("--rounds", type=int, default=20, help="timed blocks per side")
+    parser.add_argument("--block", type=int, default=50, help="updates per block")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true", help="6 rounds of 20 updates")
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker is not None:
+        worker(json.loads(args.worker), args.seed)
+        return
+    if args.quick:
+        args.rounds, args.block = 6, 20
+    import numpy as np
+
+    sizes = preset_sizes()
+    rev_root, sha = checkout(args.rev)
+    sides = [
+        Side("working tree", ROOT, sizes, args.seed),
+        Side(f"rev {sha}", rev_root, sizes, args.seed),
+    ]
+    try:
+        for r in range(args.rounds):
+            for side in sides if r % 2 == 0 else sides[::-1]:
+                side.block(args.block)
+            print(f"  round {r + 1}/{args.rounds}", file=sys.stderr, flush=True)
+    finally:
+        for side in sides:
+            side.close()
+    s = sizes
+    print(
+        f"\nPEARL updates/s, BallLift CPU preset sizes: hidden {s['hidden_sizes']}, encoder "
+        f"{s['encoder_hidden_sizes']}, latent {s['latent_dim']}, meta-batch {s['meta_batch']} x "
+        f"{s['batch_size']}, context {s['embedding_batch_size']}, obs {OBS_DIM}, action "
+        f"{ACTION_DIM}; 1 torch thread; {args.rounds} interleaved rounds of {args.block} updates"
+    )
+    header = f"{'side':<20} {'updates/s (wall)':>17} {'updates/s (cpu)':>16} {'ms/update':>10}"
+    print(header)
+    print("-" * len(header))
+    med = [(float(np.median(x.wall)), float(np.median(x.cpu))) for x in sides]
+    for side, (wall, cpu) in zip(sides, med):
+        print(f"{side.name:<20} {wall:>17.1f} {cpu:>16.1f} {1e3 / cpu:>10.2f}")
+    ratio_wall, ratio_cpu = med[0][0] / med[1][0], med[0][1] / med[1][1]
+    print(f"{'ratio':<20} {ratio_wall:>16.2f}x {ratio_cpu:>15.2f}x")
+
+
+if __name__ == "__main__":
+    main()
