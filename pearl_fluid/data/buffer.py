@@ -229,6 +229,23 @@ class MultiTaskReplayBuffer:
         u = generator.random((ids.size, n))
         return (u * sizes[:, None]).astype(np.int64)
 
+    def _flat_rows(self, ids: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """Rows of the task-flattened arrays ``(num_tasks * capacity, ...)``, flattened (T * n,):
+        one ``np.take`` per field then gathers the whole batch (several times faster than
+        indexing with the ``(ids, idx)`` pair)."""
+        return (idx + (ids * self.capacity)[:, None]).ravel()
+
+    def _take(self, name: str, rows: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``field[rows]`` of the task-flattened field ``name`` (into ``out`` when given)."""
+        arr = getattr(self, name)
+        flat = arr.reshape(self.num_tasks * self.capacity, *arr.shape[2:])
+        if out is None:
+            return np.take(flat, rows, axis=0)
+        if flat.dtype == out.dtype:
+            return np.take(flat, rows, axis=0, out=out)
+        out[...] = np.take(flat, rows, axis=0)
+        return out
+
     def sample(
         self,
         task_ids: Sequence[int],
@@ -249,18 +266,19 @@ class MultiTaskReplayBuffer:
         """
         ids = self._check_task_ids(task_ids)
         b = _positive_int(batch_size, "batch_size")
-        idx = self._indices(ids, b, generator, recent=False)
-        rows = ids[:, None]
+        rows = self._flat_rows(ids, self._indices(ids, b, generator, recent=False))
+        t = ids.size
 
-        def _t(x: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(device)
+        def _t(name: str, *shape: int) -> torch.Tensor:
+            x = self._take(name, rows).astype(np.float32, copy=False).reshape(t, b, *shape)
+            return torch.from_numpy(x).to(device)
 
         return TransitionBatch(
-            obs=_t(self.obs[rows, idx]),
-            actions=_t(self.actions[rows, idx]),
-            rewards=_t(self.rewards[rows, idx][..., None]),
-            next_obs=_t(self.next_obs[rows, idx]),
-            terminals=_t(self.terminals[rows, idx][..., None]),
+            obs=_t("obs", self.obs_dim),
+            actions=_t("actions", self.action_dim),
+            rewards=_t("rewards", 1),
+            next_obs=_t("next_obs", self.obs_dim),
+            terminals=_t("terminals", 1),
         )
 
     def sample_context(
@@ -290,16 +308,16 @@ class MultiTaskReplayBuffer:
         """
         ids = self._check_task_ids(task_ids)
         n = _positive_int(n, "n")
-        idx = self._indices(ids, n, generator, recent=recent)
-        rows = ids[:, None]
-        parts = [
-            self.obs[rows, idx].astype(np.float32, copy=False),
-            self.actions[rows, idx],
-            self.rewards[rows, idx][..., None],
-        ]
+        rows = self._flat_rows(ids, self._indices(ids, n, generator, recent=recent))
+        d, a = self.obs_dim, self.action_dim
+        # Gathered straight into the feature columns of one preallocated array.
+        out = np.empty((rows.size, 2 * d + a + 1 if include_next_obs else d + a + 1), np.float32)
+        self._take("obs", rows, out[:, :d])
+        self._take("actions", rows, out[:, d : d + a])
+        self._take("rewards", rows, out[:, d + a])
         if include_next_obs:
-            parts.append(self.next_obs[rows, idx].astype(np.float32, copy=False))
-        return torch.from_numpy(np.concatenate(parts, axis=-1)).to(device)
+            self._take("next_obs", rows, out[:, d + a + 1 :])
+        return torch.from_numpy(out.reshape(ids.size, n, -1)).to(device)
 
     # ---------------------------------------------------------------------------- checkpoint
     def state_dict(self) -> dict[str, np.ndarray | int]:
