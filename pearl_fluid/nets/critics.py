@@ -75,7 +75,17 @@ class TwinQNetwork(nn.Module):
         Returns:
             Q values, shape (K, N, 1).
         """
-        x = _cat_inputs((obs, action, z), "TwinQNetwork")
+        if z is not None and z.requires_grad and not (obs.requires_grad or action.requires_grad):
+            # The critic loss: only z (the encoder) needs an input gradient; as its own column
+            # block its backward is a (N, L) product instead of one over all D + A + L inputs.
+            x = (_cat_inputs((obs, action), "TwinQNetwork"), _cat_inputs((z,), "TwinQNetwork"))
+            if x[0].shape[0] != x[1].shape[0]:
+                raise ValueError(
+                    f"TwinQNetwork: inputs must be (N, .) with one N, got shapes "
+                    f"{[tuple(obs.shape), tuple(action.shape), tuple(z.shape)]}"
+                )
+        else:
+            x = _cat_inputs((obs, action, z), "TwinQNetwork")
         return self.net(x, detach_params=detach_params)
 
     def min_q(

@@ -1,18 +1,20 @@
 """Multi-layer perceptrons: a plain MLP and an ensemble MLP with stacked weights.
 
-The ensemble MLP evaluates ``K`` independent networks (e.g. the twin Q critics of SAC) with one
-batched matrix multiply per layer instead of ``K`` separate modules: on one CPU thread the
-matrix work is the same, but the number of Python-level operations (and autograd nodes) is
-divided by ``K``, which is what dominates a small-network RL update. It can also run with its
-parameters detached (``detach_params=True``), so a loss can differentiate through the network
-to its *inputs* (SAC's policy loss through the critics) without touching the network's weights.
+The ensemble MLP holds ``K`` independent networks of one shape (e.g. the twin Q critics of SAC)
+as stacked weights, one (K, in, out) tensor per layer, and evaluates them on one shared input,
+member by member with 2-D products (faster on the CPU than one batched product per layer, see
+:func:`_ensemble_forward`). The input may be given as column blocks, so that a loss needing the
+gradient of only some inputs (the critic loss: only ``z``) does not pay for the others. It can
+also run with its parameters detached (``detach_params=True``), so a loss can differentiate
+through the network to its *inputs* (SAC's policy loss through the critics) without touching
+the network's weights.
 
 :meth:`EnsembleMLP.min_detached` is that detached evaluation followed by the minimum over the
 members (SAC's ``min_k Q_k(s, a~)`` in the policy loss) with a hand-written backward: the
 gradient of a minimum reaches, row by row, only the member that attains it, so the backward
 pass runs each member's layers on its own arg-min rows only. For two critics that halves the
-matrix work of the policy loss's critic backward (one 256 x 256 x N product instead of two per
-hidden layer), with the same gradient as autograd's ``amin`` (ties share it equally).
+matrix work of the policy loss's critic backward (one h x h x N product instead of two per
+hidden layer of width h), with the same gradient as autograd's ``amin`` (ties share it equally).
 """
 
 from __future__ import annotations
@@ -71,6 +73,54 @@ def _relu_backward_(g: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
     return torch.ops.aten.threshold_backward.grad_input(g, h, 0, grad_input=g)
 
 
+def _member_layers(
+    ws: Sequence[torch.Tensor], bs: Sequence[torch.Tensor]
+) -> list[list[tuple[torch.Tensor, torch.Tensor]]]:
+    """Per member ``k``, its layers as 2-D ``(W_l[k] (in, out), b_l[k] (1, out))`` views."""
+    per_layer = [tuple(zip(w.unbind(0), b.unbind(0))) for w, b in zip(ws, bs)]
+    return [list(layers) for layers in zip(*per_layer)]
+
+
+def _ensemble_forward(
+    x: torch.Tensor | Sequence[torch.Tensor], ws: Sequence[torch.Tensor], bs: Sequence[torch.Tensor]
+) -> torch.Tensor:
+    """All members on the shared input (N, in): (K, N, out).
+
+    ``x`` is the input, or the input as column blocks ``(x_1, ..., x_m)`` that together make it
+    (``in = sum_i in_i``): the first layer is then ``sum_i x_i W_{1,i}`` over the matching row
+    blocks of ``W_1``, so the concatenation is never formed and autograd computes an input
+    gradient only for the blocks that need one (a critic's ``z`` of 5 columns, not its 34).
+
+    Each member runs as 2-D products (``addmm``; ``addmv`` for a width-1 output layer): on the
+    CPU these are faster than the batched ``baddbmm`` over the members, whose degenerate
+    width-1 products (the output layer's forward, its weight gradient and its input gradient,
+    an outer product) take MKL's slow paths. ``addmv``'s input gradient is an element-wise
+    outer product. In-place ReLU is safe: a product's backward keeps its inputs, not its output.
+    """
+    blocks = (x,) if isinstance(x, torch.Tensor) else tuple(x)
+    if len(blocks) > 1 and len(ws) == 1:
+        blocks = (torch.cat(blocks, dim=-1),)
+    widths = [blk.shape[-1] for blk in blocks]
+    outs = []
+    for layers in _member_layers(ws, bs):
+        h = blocks[0]
+        for i, (w, b) in enumerate(layers[:-1]):
+            if i == 0 and len(blocks) > 1:
+                parts = w.split(widths, dim=0)
+                h = torch.addmm(b, blocks[-1], parts[-1])
+                for blk, part in zip(blocks[-2::-1], parts[-2::-1]):
+                    h = torch.addmm(h, blk, part)
+                h = h.relu_()
+            else:
+                h = torch.addmm(b, h, w).relu_()
+        w, b = layers[-1]
+        if w.shape[1] == 1 and h.dtype == w.dtype:  # (autocast does not cover addmv)
+            outs.append(torch.addmv(b[0], h, w[:, 0]).unsqueeze(-1))
+        else:
+            outs.append(torch.addmm(b, h, w))
+    return torch.stack(outs)
+
+
 class _EnsembleMinFunction(torch.autograd.Function):
     """``min_k f_k(x)`` over the members of a width-1 ensemble, weights held constant.
 
@@ -83,27 +133,34 @@ class _EnsembleMinFunction(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x: torch.Tensor, *params: torch.Tensor) -> torch.Tensor:
         ws, bs = params[0::2], params[1::2]
-        k = ws[0].shape[0]
-        h = torch.baddbmm(bs[0], x.unsqueeze(0).expand(k, -1, -1), ws[0])
-        hidden = []
-        for w, b in zip(ws[1:], bs[1:]):
-            hidden.append(h.relu_())  # in place: the pre-activation is not needed again
-            h = torch.baddbmm(b, hidden[-1], w)
-        q_min = h.amin(dim=0)
-        ctx.save_for_backward(h == q_min, *hidden, *ws)
+        outs, hidden = [], [[] for _ in ws[1:]]
+        for layers in _member_layers(ws, bs):
+            h = x
+            for i, (w, b) in enumerate(layers[:-1]):
+                h = torch.addmm(b, h, w).relu_()  # in place: the pre-activation is not needed
+                hidden[i].append(h)
+            w, b = layers[-1]
+            outs.append(torch.addmv(b[0], h, w[:, 0]).unsqueeze(-1))
+        q = torch.stack(outs)
+        q_min = q.amin(dim=0)
+        # Hidden activations saved layer-major: entry (l - 1) * K + k is member k's layer l.
+        ctx.save_for_backward(q == q_min, *(h for layer in hidden for h in layer), *ws)
         return q_min
 
     @staticmethod
     @once_differentiable
     def backward(ctx, g: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         saved = ctx.saved_tensors
-        n_layers = (len(saved) + 1) // 2
-        is_min, hidden, ws = saved[0], saved[1:n_layers], saved[n_layers:]
+        is_min = saved[0]
+        k_members = is_min.shape[0]
+        n_hidden = (len(saved) - 1) // (k_members + 1)  # layers - 1
+        hidden, ws = saved[1 : 1 + n_hidden * k_members], saved[1 + n_hidden * k_members :]
+        n_layers = len(ws)
         dx = None
         if ctx.needs_input_grad[0]:
             g = g / is_min.sum(dim=0)  # (N, 1): ties share the gradient equally
             dx = g.new_zeros(g.shape[0], ws[0].shape[1])
-            for k in range(ws[0].shape[0]):
+            for k in range(k_members):
                 rows = is_min[k, :, 0].nonzero().squeeze(1)
                 if rows.numel() == 0:
                     continue
@@ -112,7 +169,8 @@ class _EnsembleMinFunction(torch.autograd.Function):
                     w = ws[layer][k]  # (in_l, out_l)
                     # g W^T; for the width-1 output layer an outer product (broadcast multiply).
                     gk = gk * w.t() if w.shape[1] == 1 else torch.mm(gk, w.t())
-                    _relu_backward_(gk, hidden[layer - 1][k].index_select(0, rows))
+                    h = hidden[(layer - 1) * k_members + k]
+                    _relu_backward_(gk, h.index_select(0, rows))
                 dx.index_add_(0, rows, torch.mm(gk, ws[0][k].t()))
         return (dx, *([None] * len(ws) * 2))
 
@@ -175,15 +233,19 @@ class MLP(nn.Module):
         """
         # Back to the input's dtype: under bf16 autocast the layers run in bf16 but what leaves
         # the network (log probs, losses) is computed in float32; a no-op otherwise.
-        return F.linear(self.features(x), self.out.weight, self.out.bias).to(x.dtype)
+        h = self.features(x)
+        if self.out_dim == 1 and h.dim() == 2 and h.dtype == self.out.weight.dtype:
+            # A width-1 head as a matrix-vector product: its input gradient is then an
+            # element-wise outer product instead of a rank-1 matrix product (MKL's slow path).
+            return torch.addmv(self.out.bias, h, self.out.weight[0]).unsqueeze(-1).to(x.dtype)
+        return F.linear(h, self.out.weight, self.out.bias).to(x.dtype)
 
 
 class EnsembleMLP(nn.Module):
     """``K`` independent MLPs of identical shape evaluated together with stacked weights.
 
-    Layer ``l`` holds ``weight`` of shape (K, in_l, out_l) and ``bias`` (K, 1, out_l); the first
-    layer broadcasts one shared input (N, in_dim) to all members, every layer is one batched
-    ``baddbmm``. Member ``k`` is initialised exactly like a
+    Layer ``l`` holds ``weight`` of shape (K, in_l, out_l) and ``bias`` (K, 1, out_l); every
+    member reads the same input (N, in_dim). Member ``k`` is initialised exactly like a
     :class:`MLP` would be.
 
     Args:
@@ -227,32 +289,34 @@ class EnsembleMLP(nn.Module):
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(bias))
 
-    def forward(self, x: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor | Sequence[torch.Tensor], detach_params: bool = False
+    ) -> torch.Tensor:
         """Evaluate all members on the same input.
 
         Args:
-            x: shared input, shape (N, in_dim).
+            x: shared input, shape (N, in_dim), or its column blocks ``(x_1, ..., x_m)`` of
+                shapes (N, in_i) with ``sum_i in_i = in_dim`` (equal to their concatenation;
+                cheaper when only some blocks need a gradient).
             detach_params: use detached weights, so gradients reach ``x`` but no parameter.
 
         Returns:
             Outputs of every member, shape (K, N, out_dim).
         """
-        if x.dim() != 2 or x.shape[-1] != self.in_dim:
+        blocks = (x,) if isinstance(x, torch.Tensor) else tuple(x)
+        n = blocks[0].shape[0] if blocks[0].dim() == 2 else -1
+        if any(b.dim() != 2 or b.shape[0] != n for b in blocks) or (
+            sum(b.shape[-1] for b in blocks) != self.in_dim
+        ):
+            shapes = [tuple(b.shape) for b in blocks]
             raise ValueError(
-                f"EnsembleMLP expects input of shape (N, {self.in_dim}), got {tuple(x.shape)}"
+                f"EnsembleMLP expects input of shape (N, {self.in_dim}) (or column blocks of "
+                f"one N adding up to it), got {shapes[0] if len(shapes) == 1 else shapes}"
             )
-        k = self.num_members
         ws = [w.detach() if detach_params else w for w in self.weights]
         bs = [b.detach() if detach_params else b for b in self.biases]
-        # The shared input is broadcast over members (a stride-0 view, no copy) so that every
-        # activation is a contiguous (K, N, h) tensor: permuted layouts made the element-wise
-        # ops and their backward several times slower on the CPU.
-        h = torch.baddbmm(bs[0], x.unsqueeze(0).expand(k, -1, -1), ws[0])
-        for w, b in zip(ws[1:], bs[1:]):
-            # In-place ReLU is safe (baddbmm's backward does not need its output) and saves
-            # one (K, N, h) allocation per layer, measured ~13% of a 256-unit SAC update.
-            h = torch.baddbmm(b, h.relu_(), w)
-        return h.to(x.dtype)  # float32 out of a bf16-autocast forward (see MLP.forward)
+        out = _ensemble_forward(blocks, ws, bs)
+        return out.to(blocks[0].dtype)  # float32 out of a bf16-autocast forward
 
     def min_detached(self, x: torch.Tensor) -> torch.Tensor:
         """Minimum over the members with the parameters as constants (gradient to ``x`` only).
