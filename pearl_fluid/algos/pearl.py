@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from pearl_fluid.algos import losses
-from pearl_fluid.algos.sac import SAC_VARIANTS, SACNetworks, adam_step, polyak_update, sac_losses
+from pearl_fluid.algos.sac import SAC_VARIANTS, SACNetworks, polyak_update, sac_losses
 from pearl_fluid.data.buffer import TransitionBatch
 from pearl_fluid.nets.encoder import GaussianContextEncoder, GaussianPosterior
 from pearl_fluid.nets.mlp import check_sizes
@@ -412,7 +412,7 @@ class PEARLAgent:
         for p in self._params:  # zero_grad(set_to_none=True) without its per-call bookkeeping
             p.grad = None
         total.backward()
-        adam_step(self.optimizer)
+        self.optimizer.step()
         polyak_update(*self._target_pairs, self.cfg.tau)
         self.num_updates += 1
         # One device->host transfer for all metrics.

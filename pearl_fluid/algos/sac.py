@@ -36,7 +36,8 @@ def polyak_update(
 ) -> None:
     """In place ``target <- (1 - tau) target + tau online`` for every pair of tensors.
 
-    One fused ``_foreach_lerp_`` call for the whole network instead of a loop of small ops.
+    A loop of ``Tensor.lerp_`` (a fused multi-tensor ``torch._foreach_lerp_`` saves about
+    7 us per update for the V target network, well under 1 %: not worth a private API).
 
     Args:
         target: target-network tensors (parameters), modified in place.
@@ -50,85 +51,8 @@ def polyak_update(
     if len(target) != len(online):
         raise ValueError(f"polyak_update: {len(target)} target vs {len(online)} online tensors")
     with torch.no_grad():
-        torch._foreach_lerp_(target, online, tau)
-
-
-def _fast_adam_ok(optimizer: torch.optim.Optimizer) -> bool:
-    """Whether :func:`adam_step` may bypass ``optimizer.step()`` (plain fused Adam, float lr)."""
-    if type(optimizer) is not torch.optim.Adam:
-        return False
-    for group in optimizer.param_groups:
-        if not group.get("fused") or group.get("amsgrad") or group.get("maximize"):
-            return False
-        if group.get("capturable") or group.get("differentiable"):
-            return False
-        if group.get("decoupled_weight_decay") or isinstance(group["lr"], torch.Tensor):
-            return False
-    return True
-
-
-def adam_step(optimizer: torch.optim.Optimizer) -> None:
-    """``optimizer.step()`` for a fused Adam in as few calls as possible.
-
-    The update is exactly ``torch.optim.Adam(fused=True).step()`` (the same ``_fused_adam_``
-    kernel on the same tensors, checked in the tests), but parameter groups with equal
-    hyperparameters share ONE kernel call and ``torch.optim``'s per-step bookkeeping (hooks,
-    per-group tensor sorting) is skipped: 358 -> 215-230 us per step for the benchmark's
-    2 x 256 networks on one CPU thread (hot cache), ~1.5 % of its update. Anything else
-    (another optimizer, uninitialised state on the first step, parameters on several devices
-    or dtypes, a tensor learning rate) falls back to ``optimizer.step()``.
-
-    Args:
-        optimizer: the optimizer whose parameters hold this step's gradients.
-    """
-    if not _fast_adam_ok(optimizer):
-        optimizer.step()
-        return
-    state = optimizer.state
-    buckets: dict[tuple, tuple[list[torch.Tensor], ...]] = {}
-    device = dtype = None
-    for group in optimizer.param_groups:
-        beta1, beta2 = group["betas"]
-        key = (float(group["lr"]), float(beta1), float(beta2), group["weight_decay"], group["eps"])
-        lists = buckets.setdefault(key, ([], [], [], [], []))
-        for p in group["params"]:
-            if p.grad is None:
-                continue
-            st = state.get(p)
-            if not st or "exp_avg" not in st:  # first step: torch.optim initialises the state
-                optimizer.step()
-                return
-            if device is None:
-                device, dtype = p.device, p.dtype
-            elif p.device != device or p.dtype != dtype or p.grad.dtype != dtype:
-                optimizer.step()
-                return
-            lists[0].append(p)
-            lists[1].append(p.grad)
-            lists[2].append(st["exp_avg"])
-            lists[3].append(st["exp_avg_sq"])
-            lists[4].append(st["step"])
-    for (lr, beta1, beta2, weight_decay, eps), (ps, grads, m, v, steps) in buckets.items():
-        if not ps:
-            continue
-        torch._foreach_add_(steps, 1)
-        torch._fused_adam_(
-            ps,
-            grads,
-            m,
-            v,
-            [],
-            steps,
-            amsgrad=False,
-            lr=lr,
-            beta1=beta1,
-            beta2=beta2,
-            weight_decay=weight_decay,
-            eps=eps,
-            maximize=False,
-            grad_scale=None,
-            found_inf=None,
-        )
+        for t, o in zip(target, online):
+            t.lerp_(o, tau)
 
 
 class SACNetworks(nn.Module):

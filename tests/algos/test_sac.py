@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from pearl_fluid.algos import losses
-from pearl_fluid.algos.sac import SACNetworks, adam_step, polyak_update, sac_losses
+from pearl_fluid.algos.sac import SACNetworks, polyak_update, sac_losses
 from pearl_fluid.nets.encoder import GaussianContextEncoder
 
 D, A, L, T, B, N = 3, 2, 4, 2, 5, 6
@@ -88,43 +88,3 @@ def test_targets_start_equal_to_online_networks() -> None:
         assert all(torch.equal(a, b) for a, b in zip(tgt, onl))
     with pytest.raises(ValueError, match="sac_variant"):
         SACNetworks(D, A, 0, (8,), "td3")
-
-
-def test_adam_step_equals_torch_adam_step() -> None:
-    torch.manual_seed(0)
-    nets = [SACNetworks(D, A, 0, (8,), "twin_target_auto_alpha") for _ in range(2)]
-    nets[1].load_state_dict(nets[0].state_dict())
-
-    def make(n: SACNetworks) -> torch.optim.Adam:
-        groups = [
-            {"params": list(n.policy.parameters()), "lr": 1e-3},
-            {"params": list(n.qf.parameters()), "lr": 3e-4},
-            {"params": [n.log_alpha], "lr": 3e-4},
-        ]
-        return torch.optim.Adam(groups, fused=True)
-
-    opts = [make(n) for n in nets]
-    params = [[p for g in o.param_groups for p in g["params"]] for o in opts]
-    for _ in range(3):
-        grads = [torch.randn_like(p) for p in params[0]]
-        for ps in params:
-            for p, g in zip(ps, grads):
-                p.grad = g.clone()
-        opts[0].step()
-        adam_step(opts[1])  # the first call initialises the state through opts[1].step()
-    for a, b in zip(*params):
-        assert torch.equal(a, b)
-    sa, sb = opts[0].state_dict()["state"], opts[1].state_dict()["state"]
-    assert sa.keys() == sb.keys()
-    for k in sa:
-        for name in ("step", "exp_avg", "exp_avg_sq"):
-            assert torch.equal(sa[k][name], sb[k][name]), (k, name)
-
-
-def test_adam_step_falls_back_for_other_optimizers() -> None:
-    p = torch.nn.Parameter(torch.ones(3))
-    for opt in (torch.optim.SGD([p], lr=0.5), torch.optim.Adam([p], lr=0.1, foreach=True)):
-        before = p.detach().clone()
-        p.grad = torch.ones(3)
-        adam_step(opt)
-        assert torch.all(p.detach() < before)
