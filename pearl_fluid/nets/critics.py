@@ -93,8 +93,8 @@ class TwinQNetwork(nn.Module):
     ) -> torch.Tensor:
         """``min_k Q_k(s, a, z)`` with the critic weights as constants (SAC's policy loss).
 
-        Equal in value and gradient to ``self(obs, action, z, detach_params=True).amin(0)``,
-        with the cheaper backward of :meth:`EnsembleMLP.min_detached`.
+        That is ``self(obs, action, z, detach_params=True).amin(0)``
+        (:meth:`EnsembleMLP.min_detached`).
 
         Args:
             obs: shape (N, D).

@@ -10,11 +10,8 @@ through the network to its *inputs* (SAC's policy loss through the critics) with
 the network's weights.
 
 :meth:`EnsembleMLP.min_detached` is that detached evaluation followed by the minimum over the
-members (SAC's ``min_k Q_k(s, a~)`` in the policy loss) with a hand-written backward: the
-gradient of a minimum reaches, row by row, only the member that attains it, so the backward
-pass runs each member's layers on its own arg-min rows only. For two critics that halves the
-matrix work of the policy loss's critic backward (one h x h x N product instead of two per
-hidden layer of width h), with the same gradient as autograd's ``amin`` (ties share it equally).
+members (SAC's ``min_k Q_k(s, a~)`` in the policy loss); autograd's ``amin`` sends each row's
+gradient to the member attaining the minimum (ties share it equally).
 """
 
 from __future__ import annotations
@@ -25,7 +22,6 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
-from torch.autograd.function import once_differentiable
 from torch.nn import functional as F
 
 #: Half-width of the uniform initialisation of output layers (rlkit/oyster's ``init_w``): small
@@ -66,11 +62,6 @@ def check_dim(value: int, name: str, minimum: int = 1) -> int:
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
     return int(value)
-
-
-def _relu_backward_(g: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-    """ReLU's backward from its output ``h``, in place: ``g[h <= 0] = 0`` (autograd's rule)."""
-    return torch.ops.aten.threshold_backward.grad_input(g, h, 0, grad_input=g)
 
 
 def _member_layers(
@@ -119,60 +110,6 @@ def _ensemble_forward(
         else:
             outs.append(torch.addmm(b, h, w))
     return torch.stack(outs)
-
-
-class _EnsembleMinFunction(torch.autograd.Function):
-    """``min_k f_k(x)`` over the members of a width-1 ensemble, weights held constant.
-
-    Forward as :meth:`EnsembleMLP.forward`. Backward, with ``g`` (N, 1): row ``n`` belongs to
-    the members ``k`` with ``f_k(x_n) = min``, each receiving ``g_n / count_n`` (autograd's
-    ``amin`` rule); member ``k`` then back-propagates only its rows ``R_k``:
-    ``g <- (g W_l^T) * [h_{l-1} > 0]`` on the gathered activations, ``dx[R_k] += g W_1^T``.
-    """
-
-    @staticmethod
-    def forward(ctx, x: torch.Tensor, *params: torch.Tensor) -> torch.Tensor:
-        ws, bs = params[0::2], params[1::2]
-        outs, hidden = [], [[] for _ in ws[1:]]
-        for layers in _member_layers(ws, bs):
-            h = x
-            for i, (w, b) in enumerate(layers[:-1]):
-                h = torch.addmm(b, h, w).relu_()  # in place: the pre-activation is not needed
-                hidden[i].append(h)
-            w, b = layers[-1]
-            outs.append(torch.addmv(b[0], h, w[:, 0]).unsqueeze(-1))
-        q = torch.stack(outs)
-        q_min = q.amin(dim=0)
-        # Hidden activations saved layer-major: entry (l - 1) * K + k is member k's layer l.
-        ctx.save_for_backward(q == q_min, *(h for layer in hidden for h in layer), *ws)
-        return q_min
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, g: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        saved = ctx.saved_tensors
-        is_min = saved[0]
-        k_members = is_min.shape[0]
-        n_hidden = (len(saved) - 1) // (k_members + 1)  # layers - 1
-        hidden, ws = saved[1 : 1 + n_hidden * k_members], saved[1 + n_hidden * k_members :]
-        n_layers = len(ws)
-        dx = None
-        if ctx.needs_input_grad[0]:
-            g = g / is_min.sum(dim=0)  # (N, 1): ties share the gradient equally
-            dx = g.new_zeros(g.shape[0], ws[0].shape[1])
-            for k in range(k_members):
-                rows = is_min[k, :, 0].nonzero().squeeze(1)
-                if rows.numel() == 0:
-                    continue
-                gk = g.index_select(0, rows)  # (M_k, 1)
-                for layer in range(n_layers - 1, 0, -1):
-                    w = ws[layer][k]  # (in_l, out_l)
-                    # g W^T; for the width-1 output layer an outer product (broadcast multiply).
-                    gk = gk * w.t() if w.shape[1] == 1 else torch.mm(gk, w.t())
-                    h = hidden[(layer - 1) * k_members + k]
-                    _relu_backward_(gk, h.index_select(0, rows))
-                dx.index_add_(0, rows, torch.mm(gk, ws[0][k].t()))
-        return (dx, *([None] * len(ws) * 2))
 
 
 class MLP(nn.Module):
@@ -318,15 +255,12 @@ class EnsembleMLP(nn.Module):
         out = _ensemble_forward(blocks, ws, bs)
         return out.to(blocks[0].dtype)  # float32 out of a bf16-autocast forward
 
-    def min_detached(self, x: torch.Tensor) -> torch.Tensor:
-        """Minimum over the members with the parameters as constants (gradient to ``x`` only).
-
-        Equal in value and gradient to ``self(x, detach_params=True).amin(dim=0)``; on the CPU
-        the backward runs only the arg-min member of each row (see the module docstring). On
-        other devices, and without a graph, it is exactly that expression.
+    def min_detached(self, x: torch.Tensor | Sequence[torch.Tensor]) -> torch.Tensor:
+        """Minimum over the members with the parameters as constants (gradient to ``x`` only):
+        ``self(x, detach_params=True).amin(dim=0)``, SAC's ``min_k Q_k(s, a~)``.
 
         Args:
-            x: shared input, shape (N, in_dim).
+            x: shared input, shape (N, in_dim), or its column blocks (see :meth:`forward`).
 
         Returns:
             ``min_k f_k(x)``, shape (N, 1).
@@ -336,14 +270,4 @@ class EnsembleMLP(nn.Module):
         """
         if self.out_dim != 1:
             raise ValueError(f"min_detached needs out_dim = 1, this ensemble has {self.out_dim}")
-        if x.dim() != 2 or x.shape[-1] != self.in_dim:
-            raise ValueError(
-                f"EnsembleMLP expects input of shape (N, {self.in_dim}), got {tuple(x.shape)}"
-            )
-        dense = x.device.type != "cpu" or torch.is_autocast_enabled("cpu")
-        if dense or not (torch.is_grad_enabled() and x.requires_grad):
-            # The row gathers need the arg-min on the host: on a GPU the dense pass is cheaper;
-            # under autocast the hand-written backward would mix bf16 and float32 operands.
-            return self(x, detach_params=True).amin(dim=0)
-        params = [t.detach() for pair in zip(self.weights, self.biases) for t in pair]
-        return _EnsembleMinFunction.apply(x, *params)
+        return self(x, detach_params=True).amin(dim=0)

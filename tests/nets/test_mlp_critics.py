@@ -103,7 +103,7 @@ def test_min_detached_gradcheck_and_equals_autograd_amin(hidden: tuple[int, ...]
     torch.manual_seed(0)
     net = EnsembleMLP(3, in_dim=4, out_dim=1, hidden_sizes=hidden).double()
     x = torch.randn(9, 4, dtype=torch.float64, requires_grad=True)
-    # Hand-written backward against finite differences (float64).
+    # Against finite differences (float64).
     assert torch.autograd.gradcheck(net.min_detached, (x,))
     # ... and against autograd's amin over the detached evaluation: value and input gradient.
     g = torch.randn(9, 1, dtype=torch.float64)
@@ -146,3 +146,35 @@ def test_min_detached_bad_input_and_no_graph() -> None:
     q = TwinQNetwork(2, 1, 0, (4,))
     obs, act = torch.randn(5, 2), torch.randn(5, 1, requires_grad=True)
     torch.testing.assert_close(q.min_q(obs, act), q(obs, act).amin(dim=0))
+
+
+@pytest.mark.parametrize("hidden", [(), (7,), (5, 6)])
+def test_column_blocks_equal_the_concatenated_input(hidden: tuple[int, ...]) -> None:
+    torch.manual_seed(0)
+    net = EnsembleMLP(2, in_dim=7, out_dim=1, hidden_sizes=hidden).double()
+    a = torch.randn(9, 5, dtype=torch.float64)
+    b = torch.randn(9, 2, dtype=torch.float64, requires_grad=True)
+    g = torch.randn(2, 9, 1, dtype=torch.float64)
+    out = net((a, b))
+    ref = net(torch.cat((a, b), dim=-1))
+    torch.testing.assert_close(out, ref)
+    params = [b, *net.parameters()]
+    got = torch.autograd.grad(out, params, g)
+    want = torch.autograd.grad(ref, params, g)
+    for x, y in zip(got, want):
+        torch.testing.assert_close(x, y)
+    with pytest.raises(ValueError, match="column blocks"):
+        net((a, b[:4]))
+
+
+def test_twin_q_z_block_matches_the_concatenated_pass() -> None:
+    torch.manual_seed(0)
+    q = TwinQNetwork(3, 2, 4, (8, 8)).double()
+    obs, act = torch.randn(6, 3, dtype=torch.float64), torch.randn(6, 2, dtype=torch.float64)
+    z = torch.randn(6, 4, dtype=torch.float64, requires_grad=True)
+    out = q(obs, act, z)  # z alone needs a gradient: its own column block
+    ref = q.net(torch.cat((obs, act, z), dim=-1))
+    torch.testing.assert_close(out, ref)
+    params = [z, *q.parameters()]
+    for x, y in zip(torch.autograd.grad(out.sum(), params), torch.autograd.grad(ref.sum(), params)):
+        torch.testing.assert_close(x, y)
