@@ -128,13 +128,11 @@ def main(argv=None) -> list[dict]:
         # Before NumPy is imported: OpenBLAS reads it once, at load time.
         os.environ["OPENBLAS_NUM_THREADS"] = os.environ["OMP_NUM_THREADS"] = str(args.threads)
 
-    import taichi as ti
-
     from pearl_fluid.envs.controllers import PDController
+    from pearl_fluid.sim.runtime import init_taichi
     from pearl_fluid.tasks import make_task_family
 
-    kwargs = {"cpu_max_num_threads": args.threads} if args.threads else {}
-    ti.init(arch=ti.cpu, default_fp=ti.f32, random_seed=0, log_level=ti.WARN, **kwargs)
+    init_taichi("cpu", threads=args.threads or 0)
     display = display_preset()
     setups = [("training", {"solver": {}, "render_width": 512}), ("display", display)]
     rows, widths = [], {}

@@ -24,23 +24,36 @@ env's (``vs single`` >= 1). On a GPU: 64 tasks step at least 30x faster in total
 Absolute numbers depend on the machine and its load (the 2-core box is shared by several
 processes): compare rows of the same run.
 
+With ``--rev REV`` it compares instead the working tree against another git revision of the
+project on the BallLift training preset's settings (a 4-task vector env with the field
+observation, one CPU thread): one worker process per side (``experiments/revisions.py``), each
+warmed up on the same tasks, seeds and actions, then timed in alternating blocks of
+``--steps`` env steps over ``--rounds`` rounds. Printed per side: env-steps/s (median over the
+rounds, by wall clock and by the worker's CPU time), substeps per control step, particles per
+env, and the ratio to the revision. ``--variants`` adds rows of the working tree with other
+settings, to weigh each lever alone (e.g. ``fixed`` = fixed time step, ``unfused`` = one
+launch per substep).
+
 Usage:
     python experiments/bench_env.py                 # 1, 8, 64 tasks
     python experiments/bench_env.py --quick         # 1, 8 tasks, few steps
     python experiments/bench_env.py --arch cuda --tasks 1 64 256
+    python experiments/bench_env.py --rev 7a214ec --variants fixed unfused fixed+unfused
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if "--worker" not in sys.argv:  # a --rev worker imports pearl_fluid from its PYTHONPATH
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 MODES = ("state", "field", "field+render")
 
@@ -70,25 +83,158 @@ def time_env(env, n: int, steps: int, mode: str, rng: np.random.Generator) -> tu
     return time.perf_counter() - t0, sim.timing["solver"] - solver0
 
 
+# Working-tree settings that isolate one lever each (BallLiftConfig fields).
+VARIANTS = {
+    "fixed": {"time_step": "fixed"},
+    "unfused": {"solver": {"fuse_substeps": "off"}},
+    "fixed+unfused": {"time_step": "fixed", "solver": {"fuse_substeps": "off"}},
+}
+
+
+def worker(args) -> None:
+    """One side of ``--rev``: a vector env of ``--tasks`` tasks, timed on request."""
+    from revisions import serve, take_stdout
+
+    out = take_stdout()
+    try:
+        from pearl_fluid.sim.runtime import init_taichi
+    except ImportError:  # a revision older than the one Taichi initialisation
+        import taichi as ti
+
+        ti.init(arch=ti.cpu, cpu_max_num_threads=1, default_fp=ti.f32, log_level=ti.WARN)
+    else:
+        init_taichi("cpu", threads=1)
+    from pearl_fluid.envs.ball_lift_vector import BallLiftVectorEnv
+    from pearl_fluid.tasks import make_task_family
+
+    family = make_task_family("ball_lift")
+    cfg = family.config
+    for key, value in json.loads(args.worker_config).items():
+        setattr(cfg, key, value)
+    n = args.tasks[0]
+    env = BallLiftVectorEnv(family.sample(n, "train", seed=0), cfg)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def steps(k: int) -> dict:
+        solver = env.sim.solver
+        t0, c0, s0 = time.perf_counter(), time.process_time(), env.sim.timing["solver"]
+        subs = 0.0
+        for _ in range(k):
+            out = env.step(rng.uniform(-1, 1, size=(n, 2)))
+            subs += float(np.mean(getattr(solver, "last_substeps", [0])))
+            for i in np.flatnonzero(out[2] | out[3]):
+                env.reset_env(int(i))
+        return {
+            "wall": time.perf_counter() - t0,
+            "cpu": time.process_time() - c0,
+            "solver": env.sim.timing["solver"] - s0,
+            "substeps": subs / k if subs else round(cfg.control_period / solver.dt),
+            "particles": float(np.mean(solver.particle_counts())),
+        }
+
+    import pearl_fluid
+
+    steps(args.warmup_steps)
+    print(f"worker {os.getpid()}: pearl_fluid from {Path(pearl_fluid.__file__).parent}")
+    serve(lambda req: steps(int(req["steps"])), out)
+
+
+def compare(args) -> list[dict]:
+    """``--rev``: the working tree (and its ``--variants``) against a git revision."""
+    from revisions import REPO, Worker, checkout, short_rev
+
+    base = ["--worker", "--tasks", str(args.tasks[0]), "--warmup-steps", str(args.warmup)]
+    sides = {f"rev {args.rev}": (checkout(args.rev), {})}
+    sides[f"tree ({short_rev()}+)"] = (REPO, {})
+    for name in args.variants:
+        sides[f"tree, {name}"] = (REPO, VARIANTS[name])
+    print(f"warming up {len(sides)} workers ({args.warmup} steps each) ...", file=sys.stderr)
+    workers = {
+        name: Worker(__file__, tree, [*base, "--worker-config", json.dumps(cfg)])
+        for name, (tree, cfg) in sides.items()
+    }
+    blocks: dict[str, list[dict]] = {name: [] for name in workers}
+    try:
+        for r in range(args.rounds):
+            for name, w in workers.items():
+                blocks[name].append(w.call({"steps": args.steps}))
+            print(f"round {r + 1}/{args.rounds} done", file=sys.stderr, flush=True)
+    finally:
+        for w in workers.values():
+            w.close()
+    n = args.tasks[0]
+    rows = []
+    for name, bl in blocks.items():
+        rows.append(
+            {
+                "side": name,
+                "env_steps_per_s": float(np.median([n * args.steps / b["wall"] for b in bl])),
+                "env_steps_per_cpu_s": float(np.median([n * args.steps / b["cpu"] for b in bl])),
+                "substeps": float(np.mean([b["substeps"] for b in bl])),
+                "particles": float(np.mean([b["particles"] for b in bl])),
+                "outside_share": float(np.mean([1 - b["solver"] / b["wall"] for b in bl])),
+            }
+        )
+    ref = rows[0]
+    print(
+        f"\nBallLift vector env, {n} tasks, field observation, 1 CPU thread: {args.rounds} "
+        f"rounds of {args.steps} steps per side, after {args.warmup} warm-up steps"
+    )
+    head = (
+        f"{'side':24} {'env-steps/s':>11} {'per CPU-s':>9} {'ratio':>6} {'substeps':>8} "
+        f"{'particles':>9} {'outside':>7}"
+    )
+    print(head + "\n" + "-" * len(head))
+    for r in rows:
+        r["ratio"] = r["env_steps_per_cpu_s"] / ref["env_steps_per_cpu_s"]
+        print(
+            f"{r['side']:24} {r['env_steps_per_s']:11.1f} {r['env_steps_per_cpu_s']:9.1f} "
+            f"{r['ratio']:6.2f} {r['substeps']:8.1f} {r['particles']:9.0f} "
+            f"{100 * r['outside_share']:6.1f}%"
+        )
+    print(
+        "\nratio: env-steps per CPU-second over the revision's (the figure that load on other "
+        "cores does not skew); substeps: per control step, mean over envs; outside: share of "
+        "step() outside Solver.run."
+    )
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+    return rows
+
+
 def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--tasks", type=int, nargs="+", default=[1, 8, 64])
+    parser.add_argument("--tasks", type=int, nargs="+", default=None)
     parser.add_argument("--steps", type=int, default=None, help="timed steps per row")
     parser.add_argument("--warmup", type=int, default=None, help="steps before timing")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--arch", choices=("cpu", "cuda"), default="cpu")
     parser.add_argument("--threads", type=int, default=0, help="CPU threads (0 = all)")
     parser.add_argument("--json", default=None, help="also write the rows to this file")
+    parser.add_argument("--rev", default=None, help="compare the working tree against REV")
+    parser.add_argument("--variants", nargs="*", default=[], choices=sorted(VARIANTS))
+    parser.add_argument("--rounds", type=int, default=5, help="--rev: timed blocks per side")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--worker-config", default="{}", help=argparse.SUPPRESS)
+    parser.add_argument("--warmup-steps", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.worker:
+        return worker(args)
+    if args.rev:
+        args.tasks = args.tasks or [4]
+        args.steps = args.steps or 20
+        args.warmup = args.warmup if args.warmup is not None else 40
+        return compare(args)
+    args.tasks = args.tasks or [1, 8, 64]
     if args.quick:
         args.tasks = [t for t in args.tasks if t <= 8] or [1]
     steps = args.steps or (6 if args.quick else 20)
     warmup = args.warmup if args.warmup is not None else (5 if args.quick else 15)
 
-    import taichi as ti
+    from pearl_fluid.sim.runtime import init_taichi
 
-    kwargs = {"cpu_max_num_threads": args.threads} if args.threads and args.arch == "cpu" else {}
-    ti.init(arch=getattr(ti, args.arch), default_fp=ti.f32, log_level=ti.WARN, **kwargs)
+    init_taichi(args.arch, threads=args.threads if args.arch == "cpu" else 0)
     from pearl_fluid.envs.ball_lift import BallLift
     from pearl_fluid.envs.ball_lift_vector import BallLiftVectorEnv
     from pearl_fluid.tasks import make_task_family

@@ -31,7 +31,7 @@ import taichi as ti
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pearl_fluid.sim import Solver, SolverConfig
+from pearl_fluid.sim import Solver, SolverConfig, init_taichi
 
 CONTROL_DT = 0.04  # s, one BallLift control step
 
@@ -239,8 +239,7 @@ def main(argv=None) -> None:
     if args.quick:
         args.envs = [e for e in args.envs if e <= 8] or [1]
         args.warm, args.steps = 10, 5
-    kw = {"cpu_max_num_threads": args.threads} if args.threads > 0 else {}
-    ti.init(arch=ti.cuda if args.arch == "cuda" else ti.cpu, log_level=ti.WARN, **kw)
+    init_taichi("cuda" if args.arch == "cuda" else "cpu", threads=max(args.threads, 0))
     rows = []
     for E in args.envs:
         r = bench_pair(E, args.warm, args.steps, args.n_grid)

@@ -76,11 +76,11 @@ def main(argv=None) -> dict:
         os.environ["OPENBLAS_NUM_THREADS"] = str(args.threads)
 
     import imageio.v3 as iio
-    import taichi as ti
     from omegaconf import OmegaConf
 
-    kwargs = {"cpu_max_num_threads": args.threads} if args.threads else {}
-    ti.init(arch=ti.cpu, default_fp=ti.f32, random_seed=0, log_level=ti.WARN, **kwargs)
+    from pearl_fluid.sim.runtime import init_taichi
+
+    init_taichi("cpu", threads=args.threads or 0)
     display = OmegaConf.to_container(
         OmegaConf.load(ROOT / "conf" / "experiment" / "display.yaml").sim.solver
     )

@@ -58,12 +58,21 @@ def main(argv: list[str] | None = None) -> list[tuple[str, ...]]:
         action="store_true",
         help="also write the table into docs/sim_validation.md (between its markers)",
     )
+    parser.add_argument(
+        "--time-step",
+        choices=("fixed", "adaptive"),
+        default="fixed",
+        help="the solver's time stepping in every scene (SolverConfig.time_step)",
+    )
+    parser.add_argument("--threads", type=int, default=0, help="CPU threads (0 = all)")
     args = parser.parse_args(argv)
     sys.path.append(str(REPO))  # after PYTHONPATH, so a pinned checkout of the solver wins
     import subprocess
 
+    import sim_validation.scenes
+
     import pearl_fluid.sim
-    from pearl_fluid.sim import ensure_taichi
+    from pearl_fluid.sim import init_taichi, taichi_ready
 
     # the solver's last commit when the run starts (others may commit while it runs)
     solver_commit = subprocess.run(
@@ -71,7 +80,9 @@ def main(argv: list[str] | None = None) -> list[tuple[str, ...]]:
         capture_output=True,
         text=True,
     ).stdout.strip()
-    ensure_taichi("cpu")
+    if not taichi_ready():
+        init_taichi("cpu", threads=args.threads)
+    sim_validation.scenes.TIME_STEP = args.time_step
     start = time.perf_counter()
     if args.coarse:  # exactly the tests' scenes
         dams = [run_dam_break(cells_per_a=TEST_GRIDS["dam_cells_per_a"])]

@@ -53,7 +53,7 @@ def play_command(argv: Sequence[str] | None = None) -> dict[str, Any]:
     from pearl_fluid.tasks import make_task_family
 
     if args.family == "ball_lift":
-        from pearl_fluid.sim.solver import ensure_taichi
+        from pearl_fluid.sim.runtime import ensure_taichi
 
         ensure_taichi(args.arch)
     spec: dict[str, Any] = {"name": args.family}
@@ -90,7 +90,7 @@ def controllers_command(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--arch", choices=("cpu", "cuda", "auto"), default="cpu")
     args = parser.parse_args(argv)
 
-    from pearl_fluid.sim.solver import ensure_taichi
+    from pearl_fluid.sim.runtime import ensure_taichi
     from pearl_fluid.tasks import make_task_family
 
     ensure_taichi(args.arch)

@@ -45,7 +45,9 @@ def taichi_cpu():
     """
     import taichi as ti
 
-    ti.init(arch=ti.cpu, default_fp=ti.f32, random_seed=0, log_level=ti.WARN)
+    from pearl_fluid.sim.runtime import init_taichi
+
+    init_taichi("cpu")
     yield ti
 
 

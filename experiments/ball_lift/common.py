@@ -30,21 +30,14 @@ def init_taichi(arch: str = "cpu", threads: int = 1) -> None:
         arch: ``"cpu"`` or ``"cuda"``.
         threads: CPU worker threads (ignored on CUDA).
     """
-    import taichi as ti
+    from pearl_fluid.sim.runtime import init_taichi
 
     if arch not in ("cpu", "cuda"):
         raise ValueError(f"arch must be 'cpu' or 'cuda', got {arch!r}")
     if threads < 1:
         raise ValueError(f"threads must be >= 1, got {threads}")
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
-    kwargs: dict[str, Any] = {"cpu_max_num_threads": threads} if arch == "cpu" else {}
-    ti.init(
-        arch=ti.cpu if arch == "cpu" else ti.cuda,
-        default_fp=ti.f32,
-        random_seed=0,
-        log_level=ti.WARN,
-        **kwargs,
-    )
+    init_taichi(arch, threads=threads if arch == "cpu" else 0)
 
 
 def make_family(max_episode_steps: int, **options: Any):

@@ -16,6 +16,8 @@ if TYPE_CHECKING:
 # the two boundary sets of the scenes: a closed wall box, and a box open on every side
 WALLS = {"left": "wall", "right": "wall", "bottom": "wall", "top": "wall"}
 JET_BOX = {"left": "open", "right": "open", "bottom": "open", "top": "open"}
+# the solver's time stepping in every scene (``validate_sim.py --time-step``)
+TIME_STEP = "fixed"
 
 
 def cpu_solver(**config: object) -> Solver:
@@ -26,8 +28,8 @@ def cpu_solver(**config: object) -> Solver:
 
     Args:
         **config: ``SolverConfig`` fields (SI units, as that class documents); ``arch``
-            defaults to ``"cpu"``, ``jet_speed``, ``tube_max_speed`` and ``tube_max_omega``
-            to 0.
+            defaults to ``"cpu"``, ``time_step`` to ``TIME_STEP``, ``jet_speed``,
+            ``tube_max_speed`` and ``tube_max_omega`` to 0.
 
     Returns:
         The solver, empty.
@@ -35,6 +37,7 @@ def cpu_solver(**config: object) -> Solver:
     from pearl_fluid.sim import Solver, SolverConfig
 
     config.setdefault("arch", "cpu")
+    config.setdefault("time_step", TIME_STEP)
     for name in ("jet_speed", "tube_max_speed", "tube_max_omega"):
         config.setdefault(name, 0.0)
     return Solver(SolverConfig(**config))

@@ -67,7 +67,10 @@ class BallLiftSim:
         self.num_envs = len(tasks)
         self.tasks = [complete_task(t) for t in tasks]
         solver_cfg = SolverConfig(
-            **{**dict(config.solver), "n_envs": self.num_envs, "ball_in_box": config.ball_walls}
+            **dict(config.solver),
+            n_envs=self.num_envs,
+            ball_in_box=config.ball_walls,
+            time_step=config.time_step,
         )
         self.solver = Solver(solver_cfg)
         self.solver_config = solver_cfg
@@ -87,13 +90,16 @@ class BallLiftSim:
         self.field_density = float(solver_cfg.density)
         floor = config.ball_floor
         self.ball_floor = float(solver_cfg.tube_length + 0.03 if floor is None else floor)  # m
-        # Whole substeps per control period (and warm-up): the solver's run() then never
-        # carries a remainder, so every env step has the same substep count in a single env
-        # and in any batch, whatever other envs were reset in between.
+        # Fixed steps: whole substeps per control period (and warm-up), so the solver's run()
+        # never carries a remainder and an env step is the same alone or in any batch.
+        # Adaptive steps: each run ends exactly after its duration.
         dt = float(self.solver.dt)
-        self.substeps_per_step = max(1, round(config.control_period / dt))
-        self.step_duration = self.substeps_per_step * dt  # s, the effective control period
-        self.warmup_duration = round(config.warmup_time / dt) * dt  # s
+        if config.time_step == "fixed":
+            self.step_duration = max(1, round(config.control_period / dt)) * dt
+            self.warmup_duration = round(config.warmup_time / dt) * dt
+        else:
+            self.step_duration = float(config.control_period)
+            self.warmup_duration = float(config.warmup_time)
         self.timing = {"solver": 0.0, "observe": 0.0}
         # Ball and tube read-outs of the last observe(), reused by frame() (None = stale).
         self._last_read: tuple[dict, dict] | None = None
@@ -247,8 +253,9 @@ class BallLiftSim:
         """
         t0 = time.perf_counter()
         s, cfg = self.solver, self.config
-        balls, tubes = s.balls(), s.tubes()
-        nonfinite = np.asarray(s.nonfinite(), dtype=bool).copy()
+        read = s.read_envs()
+        balls, tubes = read["balls"], read["tubes"]
+        nonfinite = read["flags"] != 0
         W, H = self.domain
         pos = np.asarray(balls["pos"], dtype=np.float64)
         vel = np.asarray(balls["vel"], dtype=np.float64)
@@ -303,8 +310,8 @@ class BallLiftSim:
             "ball_left_box": left,
             "balls": balls,
             "tubes": tubes,
-            "particles": np.asarray(s.particle_counts()),
-            "dropped": np.asarray(s.dropped_counts()),
+            "particles": read["particles"],
+            "dropped": read["dropped"],
         }
 
     def sample_field(self) -> np.ndarray:

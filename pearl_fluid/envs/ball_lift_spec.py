@@ -90,8 +90,13 @@ class BallLiftConfig:
             is a size a person watches, the height follows the box's aspect ratio.
         render_style: how ``render()`` draws the fluid: ``"water"`` (a shaded body),
             ``"speed"`` (the body coloured by speed) or ``"particles"`` (the particles).
+        time_step: the solver's ``time_step``: ``"adaptive"`` (default): each env sizes its
+            substeps at every control step from its own sound speed and a bound on its present
+            speeds (``Solver.step_bounds``), so a slow, soft task takes fewer substeps;
+            ``"fixed"``: every substep is sized for the solver's compiled maxima (release
+            0.1.0's integrator).
         solver: overrides of the solver's ``SolverConfig`` (e.g. ``n_grid``, ``max_particles``,
-            ``arch``); ``n_envs`` is set by the env.
+            ``arch``); ``n_envs``, ``ball_in_box`` and ``time_step`` are set by the env.
     """
 
     control_period: float = 0.04
@@ -112,6 +117,7 @@ class BallLiftConfig:
     ball_walls: bool = False
     render_width: int = 512
     render_style: str = "water"
+    time_step: str = "adaptive"
     solver: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -151,6 +157,10 @@ class BallLiftConfig:
             raise TypeError(f"ball_walls must be a bool, got {self.ball_walls!r}")
         if "ball_in_box" in self.solver:
             raise ValueError("solver.ball_in_box is set by the env; use ball_walls instead")
+        if "time_step" in self.solver:
+            raise ValueError("solver.time_step is set by the env; use time_step instead")
+        if self.time_step not in ("fixed", "adaptive"):
+            raise ValueError(f"time_step={self.time_step!r} unknown; allowed 'fixed', 'adaptive'")
         if self.render_style not in ("water", "speed", "particles"):
             raise ValueError(
                 f"render_style={self.render_style!r} unknown; allowed 'water', 'speed', 'particles'"

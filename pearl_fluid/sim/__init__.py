@@ -7,10 +7,20 @@ initialised by entry points and test fixtures, never at import time.
 
 Public names: ``SolverConfig``, ``Solver``, ``MATERIALS`` (material name -> code),
 ``BOUNDARIES`` (boundary kind -> code), ``PARAMS`` (per-environment parameter -> unit),
-``ensure_taichi``.
+``init_taichi`` (the one Taichi initialisation of the project) and ``ensure_taichi``.
 """
 
 from .config import BOUNDARIES, MATERIALS, PARAMS, SolverConfig
-from .solver import Solver, ensure_taichi
+from .runtime import ensure_taichi, init_taichi, taichi_ready
+from .solver import Solver
 
-__all__ = ["BOUNDARIES", "MATERIALS", "PARAMS", "Solver", "SolverConfig", "ensure_taichi"]
+__all__ = [
+    "BOUNDARIES",
+    "MATERIALS",
+    "PARAMS",
+    "Solver",
+    "SolverConfig",
+    "ensure_taichi",
+    "init_taichi",
+    "taichi_ready",
+]

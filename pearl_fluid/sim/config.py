@@ -27,6 +27,10 @@ def _ballift_boundary() -> dict[str, str]:
     return {"left": "open", "right": "open", "bottom": "open", "top": "bounce"}
 
 
+TIME_STEPS = ("fixed", "adaptive")
+FUSE_SUBSTEPS = ("auto", "on", "off")
+
+
 @dataclass
 class SolverConfig:
     """Compile-time shape of a solver and the default per-environment physics.
@@ -49,6 +53,14 @@ class SolverConfig:
         max_speed: largest material speed the time step is sized for, in m/s (fixes ``dt``).
         max_gravity: largest allowed |gx| and |gy| in m/s^2.
         cfl: Courant number of the combined acoustic + velocity CFL limit (-).
+        time_step: ``"fixed"`` (default): every substep is ``dt``, sized for the compiled
+            maxima. ``"adaptive"``: at the start of each ``run`` every environment sizes its
+            own substep from its own wave speed and a bound on its present material speed
+            (``Solver.step_bounds``), never smaller than ``dt``; environments of one batch
+            then take different numbers of substeps per run.
+        fuse_substeps: ``"auto"`` (default): on a CPU backend with one thread a run's substeps
+            go into one kernel launch (``Solver.run_fused``), otherwise one launch each;
+            ``"on"`` / ``"off"`` force either. Results are the same bit for bit.
         particles_per_cell: particles per cell along each axis when seeding and emitting.
         ball_in_box: the ball stays in the box on every side, open ones included (they are
             walls for the ball, slip; open to the water only). False (default, the seed's
@@ -80,6 +92,8 @@ class SolverConfig:
     max_speed: float = 8.0
     max_gravity: float = 30.0
     cfl: float = 0.5
+    time_step: str = "fixed"
+    fuse_substeps: str = "auto"
     particles_per_cell: int = 2
     ball_in_box: bool = False
     tube_length: float = 0.12
@@ -162,6 +176,12 @@ class SolverConfig:
         if self.tube_length >= self.domain[1]:
             raise ValueError(
                 f"tube_length={self.tube_length} must be in (0, domain height={self.domain[1]})"
+            )
+        if self.time_step not in TIME_STEPS:
+            raise ValueError(f"time_step={self.time_step!r} unknown; allowed {list(TIME_STEPS)}")
+        if self.fuse_substeps not in FUSE_SUBSTEPS:
+            raise ValueError(
+                f"fuse_substeps={self.fuse_substeps!r} unknown; allowed {list(FUSE_SUBSTEPS)}"
             )
         if not isinstance(self.ball_in_box, bool):
             raise TypeError(f"ball_in_box must be a bool, got {type(self.ball_in_box).__name__}")

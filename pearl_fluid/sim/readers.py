@@ -30,12 +30,34 @@ class Readers:
             "mass": self.cfg.density * self.vol.to_numpy()[e, :n].astype(np.float64),
         }
 
+    def read_envs(self) -> dict[str, Any]:
+        """``balls()``, ``tubes()``, ``fault_flags()``, ``particle_counts()`` and
+        ``dropped_counts()`` of every env from one launch: what an env step reads.
+
+        Returns:
+            dict with ``balls``, ``tubes`` (as those methods return them), ``flags``,
+            ``particles`` and ``dropped`` (E,) int arrays.
+        """
+        f = np.empty((self.E, 19), dtype=np.float32)
+        n = np.empty((self.E, 3), dtype=np.int32)
+        self._k_read_envs(f, n)
+        return {
+            "balls": self._ball_dict(f[:, :12].astype(np.float64)),
+            "tubes": self._tube_dict(f[:, 12:].astype(np.float64)),
+            "flags": n[:, 0],
+            "particles": n[:, 1],
+            "dropped": n[:, 2],
+        }
+
     def balls(self) -> dict[str, np.ndarray]:
         """Every env's ball (one launch, one copy): pos (E, 2) m, vel (E, 2) m/s, angle (E,)
         rad, omega (E,) rad/s, radius (E,) m, mass (E,) kg/m, force (E, 2) N/m and torque (E,)
         N (fluid on ball, averaged over the last run), present (E,) bool."""
-        self._k_read_balls(self._bbuf)
-        a = self._bbuf.to_numpy().astype(np.float64)
+        a = np.empty((self.E, 12), dtype=np.float32)
+        self._k_read_balls(a)
+        return self._ball_dict(a.astype(np.float64))
+
+    def _ball_dict(self, a: np.ndarray) -> dict[str, np.ndarray]:
         T = np.where(self._run_T > 0, self._run_T, np.inf)
         return {
             "pos": a[:, 0:2],
@@ -62,8 +84,11 @@ class Readers:
     def tubes(self) -> dict[str, np.ndarray]:
         """Every env's tube: x (E,) m, vx (E,) m/s, angle (E,) rad, omega (E,) rad/s, outlet
         (E, 2) m, length (E,) m, width (E,) m (outer), present (E,) bool."""
-        self._k_read_tubes(self._tbuf)
-        a = self._tbuf.to_numpy().astype(np.float64)
+        a = np.empty((self.E, 7), dtype=np.float32)
+        self._k_read_tubes(a)
+        return self._tube_dict(a.astype(np.float64))
+
+    def _tube_dict(self, a: np.ndarray) -> dict[str, np.ndarray]:
         width = np.array([p["outlet_width"] for p in self._params]) + 2 * self.tube_wall
         return {
             "x": a[:, 0],
@@ -101,12 +126,9 @@ class Readers:
             raise ValueError(f"resolution must be (H, W) ints, got {resolution!r}") from None
         if not (1 <= H <= 4096 and 1 <= W <= 4096):
             raise ValueError(f"resolution={resolution} out of range; each in [1, 4096]")
-        key = (H, W)
-        if key not in self._grids:
-            self._grids[key] = ti.ndarray(ti.f32, shape=(self.E, 3, H, W))
-        out = self._grids[key]
+        out = np.empty((self.E, 3, H, W), dtype=np.float32)
         self._k_sample(out, H, W)
-        return out.to_numpy()
+        return out
 
     def sample_velocity_grid(self, resolution: tuple[int, int], env: int = 0) -> np.ndarray:
         """``sample_velocity_grids(resolution)[env]``: (3, H, W) float32."""
@@ -151,25 +173,44 @@ class Readers:
             out[i, 5] = self.J[e, i]
 
     @ti.kernel
+    def _k_read_envs(
+        self, f: ti.types.ndarray(ti.f32, ndim=2), n: ti.types.ndarray(ti.i32, ndim=2)
+    ):
+        for e in range(self.E):
+            self.read_ball(e, f, 0)
+            self.read_tube(e, f, 12)
+            n[e, 0], n[e, 1], n[e, 2] = self.flags[e], self.n_part[e], self.dropped[e]
+
+    @ti.kernel
     def _k_read_balls(self, out: ti.types.ndarray(ti.f32, ndim=2)):
         for e in range(self.E):
-            out[e, 0], out[e, 1] = self.ball_x[e][0], self.ball_x[e][1]
-            out[e, 2], out[e, 3] = self.ball_v[e][0], self.ball_v[e][1]
-            out[e, 4], out[e, 5] = self.ball_ang[e], self.ball_w[e]
-            out[e, 6], out[e, 7] = self.ball_r[e], self.ball_m[e]
-            imp = self.ball_imp[e]
-            out[e, 8], out[e, 9], out[e, 10] = imp[0], imp[1], imp[2]
-            out[e, 11] = ti.cast(self.ball_on[e], ti.f32)
+            self.read_ball(e, out, 0)
 
     @ti.kernel
     def _k_read_tubes(self, out: ti.types.ndarray(ti.f32, ndim=2)):
         for e in range(self.E):
-            out[e, 0], out[e, 1] = self.tube_x[e], self.tube_vx[e]
-            out[e, 2], out[e, 3] = self.tube_ang[e], self.tube_w[e]
-            base, ax, _half_w = self.tube_geometry(e)
-            tip = base + self.tube_len * ax
-            out[e, 4], out[e, 5] = tip[0], tip[1]
-            out[e, 6] = ti.cast(self.tube_on[e], ti.f32)
+            self.read_tube(e, out, 0)
+
+    @ti.func
+    def read_ball(self, e, out: ti.template(), c: ti.template()):
+        """Env e's ball into columns c .. c + 11 of ``out``."""
+        out[e, c + 0], out[e, c + 1] = self.ball_x[e][0], self.ball_x[e][1]
+        out[e, c + 2], out[e, c + 3] = self.ball_v[e][0], self.ball_v[e][1]
+        out[e, c + 4], out[e, c + 5] = self.ball_ang[e], self.ball_w[e]
+        out[e, c + 6], out[e, c + 7] = self.ball_r[e], self.ball_m[e]
+        imp = self.ball_imp[e]
+        out[e, c + 8], out[e, c + 9], out[e, c + 10] = imp[0], imp[1], imp[2]
+        out[e, c + 11] = ti.cast(self.ball_on[e], ti.f32)
+
+    @ti.func
+    def read_tube(self, e, out: ti.template(), c: ti.template()):
+        """Env e's tube into columns c .. c + 6 of ``out``."""
+        out[e, c + 0], out[e, c + 1] = self.tube_x[e], self.tube_vx[e]
+        out[e, c + 2], out[e, c + 3] = self.tube_ang[e], self.tube_w[e]
+        base, ax, _half_w = self.tube_geometry(e)
+        tip = base + self.tube_len * ax
+        out[e, c + 4], out[e, c + 5] = tip[0], tip[1]
+        out[e, c + 6] = ti.cast(self.tube_on[e], ti.f32)
 
     @ti.kernel
     def _k_sample(self, out: ti.types.ndarray(ti.f32, ndim=4), H: ti.i32, W: ti.i32):

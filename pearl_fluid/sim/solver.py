@@ -37,6 +37,7 @@ import taichi as ti
 from .config import MATERIALS, SolverConfig, lame, validate_param
 from .emitter import axis
 from .readers import Readers
+from .runtime import ensure_taichi
 from .snapshot import Snapshots
 from .stages import (
     N_PRM,
@@ -66,25 +67,6 @@ from .stages import (
 __all__ = ["Solver", "ensure_taichi"]
 
 
-def ensure_taichi(arch: str = "auto", seed: int = 0) -> None:
-    """Initialise Taichi if no runtime exists yet (``auto`` = CUDA when present, else CPU).
-
-    An already initialised runtime (a test fixture, an entry point) is used as it is.
-
-    Args:
-        arch: ``"auto"``, ``"cpu"`` or ``"cuda"``.
-        seed: Taichi's random seed (the solver itself does not use Taichi's generator).
-    """
-    from taichi.lang import impl
-
-    if impl.get_runtime().prog is not None:
-        return
-    archs = {"auto": [ti.cuda, ti.cpu], "cpu": ti.cpu, "cuda": ti.cuda}
-    if arch not in archs:
-        raise ValueError(f"arch={arch!r} unknown; allowed {sorted(archs)}")
-    ti.init(arch=archs[arch], default_fp=ti.f32, random_seed=seed, log_level=ti.WARN)
-
-
 @ti.data_oriented
 class Solver(Stages, Readers, Snapshots):
     """A batch of ``n_envs`` independent 2D fluid-rigid simulations.
@@ -111,17 +93,16 @@ class Solver(Stages, Readers, Snapshots):
         self._params: list[dict[str, Any]] = [cfg.default_params() for _ in range(self.E)]
         self._seeds = np.array([cfg.seed + e for e in range(self.E)], dtype=np.uint32)
         self._prm_np = np.zeros((self.E, N_PRM), dtype=np.float32)
+        self._wave_speed = np.zeros(self.E)  # m/s, per env (_encode)
+        self.last_substeps = np.zeros(self.E, dtype=np.int32)  # per env, of the last run
+        self._fused = _fuse_substeps(cfg.fuse_substeps)
         for e in range(self.E):
             self._encode(e)
         self._dirty = True
         self._ctrl = np.zeros((self.E, 2), dtype=np.float32)
         self._ctrl_dirty = True
         self._run_T = np.zeros(self.E)  # duration of each env's last run, s
-        self._grids: dict[tuple[int, int], Any] = {}
         self._pbuf = ti.ndarray(ti.f32, shape=(self.P, 6))
-        self._bbuf = ti.ndarray(ti.f32, shape=(self.E, 12))
-        self._tbuf = ti.ndarray(ti.f32, shape=(self.E, 7))
-        self._mask = ti.ndarray(ti.i32, shape=(self.E,))
         self.seed.from_numpy(self._seeds)
         self._k_init()
 
@@ -192,14 +173,8 @@ class Solver(Stages, Readers, Snapshots):
         row[P_TXMIN], row[P_TXMAX] = p["tube_x_limits"]
         row[P_TANG] = p["tube_angle_limit"]
         row[P_BFLOOR] = p["ball_floor"]
-
-    def _sync(self) -> None:
-        if self._dirty:
-            self.prm.from_numpy(self._prm_np)
-            self._dirty = False
-        if self._ctrl_dirty:
-            self.tube_ctrl.from_numpy(self._ctrl)
-            self._ctrl_dirty = False
+        # the env's fastest wave: water sound speed, or jelly's P-wave speed if faster
+        self._wave_speed[e] = max(p["sound_speed"], math.sqrt((lam + 2.0 * mu) / rho))
 
     # ================================================================== scene building
     def add_fluid_rect(
@@ -404,18 +379,21 @@ class Solver(Stages, Readers, Snapshots):
 
     # ================================================================== running
     def run(self, duration: float, envs: Iterable[int] | None = None) -> int:
-        """Advance by ``duration`` s in fixed substeps; only ``envs`` (default all) move.
+        """Advance by ``duration`` s; only ``envs`` (default all) move.
 
-        The substep count is ``max(1, round(duration / dt))``, the same for every call with the
-        same duration (so an episode replays exactly after a reset); ``time`` advances by the
-        simulated ``n * dt``, within dt/2 of ``duration``.
+        ``time_step="fixed"``: ``max(1, round(duration / dt))`` substeps of ``dt`` (``time``
+        advances by their sum, within dt/2 of ``duration``). ``"adaptive"``: each env takes
+        ``ceil(duration / dt_e)`` equal substeps, where ``dt_e`` is its own CFL limit at the
+        start of the run (``step_bounds``), and ends exactly ``duration`` later. Either way the
+        count depends only on the env's own state, so an episode replays exactly after a
+        reset and an env moves alike alone or in a batch.
 
         Args:
             duration: seconds to simulate, > 0.
             envs: indices of the environments to advance; the others stay frozen.
 
         Returns:
-            The number of substeps taken.
+            The number of substeps taken (the largest over the envs).
         """
         dur = _real(duration, "duration", 1e-12, 1e6)
         mask = np.zeros(self.E, dtype=np.int32)
@@ -424,28 +402,80 @@ class Solver(Stages, Readers, Snapshots):
         else:
             for e in envs:
                 mask[self._env(e)] = 1
-        n = max(1, round(dur / self.dt))
         self._start(mask)
-        for _ in range(n):
-            self.substep_kernel()
-        self.finish_kernel()
-        self.time += n * self.dt
-        self._run_T[mask == 1] = n * self.dt
+        if self.cfg.time_step == "adaptive":
+            dt_max = self.step_bounds(dur)
+            n_sub = np.maximum(1, np.ceil(dur / dt_max - 1e-6)).astype(np.int32)
+            dt_e, T = dur / n_sub, dur
+        else:
+            n = max(1, round(dur / self.dt))
+            n_sub = np.full(self.E, n, dtype=np.int32)
+            dt_e, T = np.full(self.E, self.dt), n * self.dt
+        n_sub *= mask
+        self.last_substeps = n_sub
+        n = self._advance(n_sub, dt_e)
+        self.time += T
+        self._run_T[mask == 1] = T
         return n
 
     def substep(self) -> None:
-        """One substep of every environment (flagged ones stay frozen)."""
+        """One substep of ``dt`` of every environment (flagged ones stay frozen)."""
         mask = np.ones(self.E, dtype=np.int32)
         self._start(mask)
-        self.substep_kernel()
-        self.finish_kernel()
+        self._advance(mask, np.full(self.E, self.dt))
         self.time += self.dt
         self._run_T[:] = self.dt
 
+    def step_bounds(self, duration: float) -> np.ndarray:
+        """The largest stable substep (s) of each env over the next ``duration`` s.
+
+        The acoustic + material CFL limit ``cfl * dx / (c_e + u_e)`` and the explicit-diffusion
+        limit ``dx^2 rho / (4 mu_e)``. ``c_e`` is the env's fastest wave (the water's sound
+        speed, or the jelly's P-wave speed if faster); ``u_e`` bounds the material speed over
+        the run: the fastest particle or ball rim now, or the jet's outlet speed two turbulence
+        standard deviations above its present one, plus what gravity and the tube's limits can
+        add in ``duration``, capped at ``max_speed``. So ``dt_e >= dt``; a particle that still
+        outruns the bound is caught by the CFL fault of every substep.
+        """
+        self._upload()
+        u = np.zeros(self.E, dtype=np.float32)
+        self._k_speed_bounds(u)
+        prm = self._prm_np.astype(np.float64)
+        tube = np.minimum(
+            duration * (prm[:, P_TACC] + prm[:, P_TALPHA] * self.tube_len),
+            2.0 * (prm[:, P_TSPEED] + prm[:, P_TOMEGA] * self.tube_len),
+        )
+        u = u + duration * np.hypot(prm[:, P_GX], prm[:, P_GY]) + tube
+        u = np.minimum(self.max_speed, u)
+        dt_cfl = self.cfg.cfl * self.dx / (self._wave_speed + u)
+        dt_visc = 0.25 * self.rho0 * self.dx**2 / np.maximum(prm[:, P_VISC], 1e-12)
+        return np.maximum(np.minimum(dt_cfl, dt_visc), self.dt)
+
+    def _advance(self, n_sub: np.ndarray, dt_e: np.ndarray) -> int:
+        n_sub = np.ascontiguousarray(n_sub, dtype=np.int32)
+        dt_e = np.ascontiguousarray(dt_e, dtype=np.float32)
+        n = int(np.max(n_sub))
+        if self._fused:
+            self.run_fused(n, n_sub, dt_e)
+        else:
+            self._k_plan(n_sub, dt_e)
+            for _ in range(n):
+                self.substep_kernel()
+        self.finish_kernel()
+        return n
+
+    def _upload(self) -> None:
+        """Host-side parameter and control changes to the device (when there are any)."""
+        if self._dirty:
+            self.prm.from_numpy(self._prm_np)
+            self._dirty = False
+        if self._ctrl_dirty:
+            self.tube_ctrl.from_numpy(self._ctrl)
+            self._ctrl_dirty = False
+
     def _start(self, mask: np.ndarray) -> None:
-        self._sync()
-        self._mask.from_numpy(mask)
-        self._k_begin_run(self._mask)
+        self._upload()
+        self._k_begin_run(mask)
 
     # ================================================================== validation helpers
     def _env(self, env: Any) -> int:
@@ -511,6 +541,40 @@ class Solver(Stages, Readers, Snapshots):
             self.live[e] = mask[e]
             if mask[e] == 1:
                 self.ball_imp[e] = ti.math.vec3(0.0, 0.0, 0.0)
+
+    @ti.kernel
+    def _k_plan(
+        self, n_sub: ti.types.ndarray(ti.i32, ndim=1), dt: ti.types.ndarray(ti.f32, ndim=1)
+    ):
+        self.plan(n_sub, dt)
+
+    @ti.kernel
+    def _k_speed_bounds(self, out: ti.types.ndarray(ti.f32, ndim=1)):
+        """Per env: the fastest particle, ball rim or jet (m/s, see ``step_bounds``)."""
+        for e in range(self.E):
+            u = 0.0
+            if self.ball_on[e]:
+                u = self.ball_v[e].norm() + ti.abs(self.ball_w[e]) * self.ball_r[e]
+            if self.emit_on[e]:
+                amp = self.prm[e, P_TURB_A]
+                jet = self.prm[e, P_JET] * (1.0 + amp * (ti.abs(self.ou[e][0]) + 2.0))
+                u = ti.max(u, self.emit_vel[e].norm() + jet)
+            self.v_bound[e] = u
+        for e, i in ti.ndrange(self.E, self.P):
+            if i < self.n_part[e]:
+                ti.atomic_max(self.v_bound[e], self.v[e, i].norm())
+        for e in range(self.E):
+            out[e] = self.v_bound[e]
+
+
+def _fuse_substeps(mode: str) -> bool:
+    """Whether a run's substeps go into one launch: on one CPU thread unless forced."""
+    if mode != "auto":
+        return mode == "on"
+    from taichi.lang import impl
+
+    cfg = impl.current_cfg()
+    return cfg.arch in (ti.x64, ti.arm64) and cfg.cpu_max_num_threads == 1
 
 
 def _real(value: Any, name: str, lo: float, hi: float) -> float:

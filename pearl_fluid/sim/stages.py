@@ -122,6 +122,11 @@ class Stages:
         self.counter = ti.field(ti.u32, E)  # substeps drawn from the seed so far
         self.flags = ti.field(i32, E)  # FLAG_* bits
         self.live = ti.field(i32, E)  # 1 = advanced by the current run
+        # ---- time stepping of the current run (Solver.run) ----
+        self.dt_e = ti.field(f32, E)  # substep of env e, s
+        self.n_sub = ti.field(i32, E)  # substeps env e takes in this run
+        self.sub_i = ti.field(i32, ())  # substeps of this run taken so far
+        self.v_bound = ti.field(f32, E)  # speed bound of env e at the run's start, m/s
         # ---- ball ----
         self.ball_on = ti.field(i32, E)
         self.ball_fixed = ti.field(i32, E)
@@ -153,11 +158,13 @@ class Stages:
         self.emit_travel = ti.field(f32, E)  # jet advance since the last row, m
         self.ou = ti.Vector.field(2, f32, E)  # turbulence state (speed, direction), -
         self.vol.fill(self.p_vol)  # every slot starts as a nominal particle
+        self.dt_e.fill(self.dt)
 
     # ------------------------------------------------------------------ helpers
     @ti.func
     def is_live(self, e):
-        return self.live[e] == 1 and self.flags[e] == 0
+        # selected by the run, not flagged, and not yet through its own substeps
+        return self.live[e] == 1 and self.flags[e] == 0 and self.sub_i[None] < self.n_sub[e]
 
     @ti.func
     def tube_geometry(self, e):
@@ -211,7 +218,7 @@ class Stages:
     # ------------------------------------------------------------------ 1. per env
     @ti.func
     def env_begin(self, e):
-        dt = self.dt
+        dt = self.dt_e[e]
         if self.tube_on[e]:
             # Clamped accelerations, then clamped velocities, then position/angle limits.
             a = ti.math.clamp(self.tube_ctrl[e][0], -self.prm[e, P_TACC], self.prm[e, P_TACC])
@@ -254,7 +261,7 @@ class Stages:
     @ti.func
     def emit(self, e):
         """Advance the OU turbulence and release the rows of particles the jet has pushed out."""
-        dt, s = self.dt, self.spacing
+        dt, s = self.dt_e[e], self.spacing
         ctr = self.counter[e]
         self.counter[e] = ctr + ti.u32(1)
         xi = ou_step(self.ou[e], normal_pair(self.seed[e], ctr), dt, self.prm[e, P_TURB_T])
@@ -321,7 +328,7 @@ class Stages:
             stress = jelly_stress(self.F[e, i], self.prm[e, P_JMU], self.prm[e, P_JLAM])
         vol = self.vol[e, i]
         mass = self.rho0 * vol
-        affine = (-self.dt * vol * 4.0 * self.inv_dx**2) * stress + mass * Cp
+        affine = (-self.dt_e[e] * vol * 4.0 * self.inv_dx**2) * stress + mass * Cp
         mom = mass * vp
         for off in ti.static(ti.grouped(ti.ndrange(3, 3))):
             dpos = (ti.cast(off, ti.f32) - fx) * self.dx
@@ -353,7 +360,7 @@ class Stages:
     def grid_update(self, e, i, j):
         m = self.grid_m[e, i, j]
         if m > 0:
-            v = self.grid_v[e, i, j] / m + self.dt * vec2(self.prm[e, P_GX], self.prm[e, P_GY])
+            v = self.grid_v[e, i, j] / m + self.dt_e[e] * vec2(self.prm[e, P_GX], self.prm[e, P_GY])
             p = self.node_pos(i, j)
             if self.near_tube(e, p):
                 sd = self.tube_sdf(e, p)
@@ -401,7 +408,7 @@ class Stages:
     def ball_move(self, e, q):
         """Newton-Euler step with the solved velocity q; the result waits in ball_*n until
         ``commit_ball`` (other threads still read the old state in this substep)."""
-        dt, R = self.dt, self.ball_r[e]
+        dt, R = self.dt_e[e], self.ball_r[e]
         v = vec2(q[0], q[1])
         w = q[2]
         x = self.ball_x[e] + dt * v
@@ -463,13 +470,13 @@ class Stages:
                 self.ball_vn[e],
                 self.ball_wn[e],
             )
-            self.ball_ang[e] += self.dt * self.ball_wn[e]
+            self.ball_ang[e] += self.dt_e[e] * self.ball_wn[e]
             self.ball_pending[e] = 0
 
     # ------------------------------------------------------------------ 8. G2P
     @ti.func
     def g2p(self, e, i):
-        dt = self.dt
+        dt = self.dt_e[e]
         xp = self.x[e, i]
         gb, fx, w = self.stencil(xp)
         new_v = vec2(0.0, 0.0)
@@ -562,48 +569,113 @@ class Stages:
         self.n_dead[e] = 0
 
     # ------------------------------------------------------------------ the substep
-    @ti.kernel
-    def substep_kernel(self):
+    @ti.func
+    def substep_body(self, serial: ti.template()):
         """One MLS-MPM substep of every live environment (stages of the module doc).
 
         Stages that touch one environment only (compaction, emitter, ball update) ride on the
-        thread of one grid node / one ball node of that environment, so a substep is five
-        parallel loops, like mpm88's four: launch and thread wake-up costs dominate small
-        scenes on the CPU.
+        first grid node / ball node of that environment, so a substep is five loops, like
+        mpm88's four. ``serial=False`` (``substep_kernel``): each is one flat parallel loop
+        over all envs. ``serial=True`` (``run_fused``, one CPU thread): each is a loop over
+        the live envs with a loop over that env's nodes or particles inside, which skips
+        frozen envs whole and needs no index arithmetic per item.
         """
         self.n_max[None] = 0
         self.n_box[None] = 0
-        for e, i, j in self.grid_m:  # 1-2: per-env begin (on node 0, 0) + clear grid
-            if self.is_live(e):
-                if i == 0 and j == 0:
-                    self.compact(e)
-                    self.commit_ball(e)
-                    self.env_begin(e)
-                self.grid_v[e, i, j] = vec2(0.0, 0.0)
-                self.grid_m[e, i, j] = 0.0
-        for k in range(self.E * self.n_max[None]):  # 3: P2G
-            e, i = k // self.n_max[None], k % self.n_max[None]
-            if self.is_live(e) and i < self.n_part[e]:
-                self.p2g(e, i)
-        for e, i, j in self.grid_m:  # 4: grid update, contact sums
-            if self.is_live(e):
-                self.grid_update(e, i, j)
-        for k in range(self.E * self.n_box[None] ** 2):  # 5-7: ball solve, apply, move
-            # only the nodes of the square around each ball (each node visited once)
-            nb = self.n_box[None]
-            e, a, b = k // (nb * nb), (k // nb) % nb, k % nb
-            if self.is_live(e) and self.ball_on[e]:
-                q = self.ball_solve(e)  # tiny 3x3 solve, repeated per node: no extra pass
-                c = ti.cast(ti.floor(self.ball_x[e] * self.inv_dx), ti.i32) + GHOST - nb // 2
-                i, j = c[0] + a, c[1] + b
-                if 0 <= i < self.NX and 0 <= j < self.NY:
-                    self.ball_apply(e, i, j, q)
-                if a == 0 and b == 0:
-                    self.ball_move(e, q)
-        for k in range(self.E * self.n_max[None]):  # 8: G2P
-            e, i = k // self.n_max[None], k % self.n_max[None]
-            if self.is_live(e) and i < self.n_part[e]:
-                self.g2p(e, i)
+        if ti.static(serial):
+            for e in range(self.E):
+                if self.is_live(e):
+                    self.begin_env(e)
+                    for i, j in ti.ndrange(self.NX, self.NY):
+                        self.grid_v[e, i, j] = vec2(0.0, 0.0)
+                        self.grid_m[e, i, j] = 0.0
+                    for i in range(self.n_part[e]):
+                        self.p2g(e, i)
+                    for i, j in ti.ndrange(self.NX, self.NY):
+                        self.grid_update(e, i, j)
+                    if self.ball_on[e]:
+                        q = self.ball_solve(e)
+                        nb = self.n_box[None]
+                        for a, b in ti.ndrange(nb, nb):
+                            self.ball_node(e, a, b, nb, q)
+                        self.ball_move(e, q)
+                    for i in range(self.n_part[e]):
+                        self.g2p(e, i)
+        else:
+            for e, i, j in self.grid_m:  # 1-2: per-env begin (on node 0, 0) + clear grid
+                if self.is_live(e):
+                    if i == 0 and j == 0:
+                        self.begin_env(e)
+                    self.grid_v[e, i, j] = vec2(0.0, 0.0)
+                    self.grid_m[e, i, j] = 0.0
+            for k in range(self.E * self.n_max[None]):  # 3: P2G
+                e, i = k // self.n_max[None], k % self.n_max[None]
+                if self.is_live(e) and i < self.n_part[e]:
+                    self.p2g(e, i)
+            for e, i, j in self.grid_m:  # 4: grid update, contact sums
+                if self.is_live(e):
+                    self.grid_update(e, i, j)
+            for k in range(self.E * self.n_box[None] ** 2):  # 5-7: ball solve, apply, move
+                # only the nodes of the square around each ball (each node visited once)
+                nb = self.n_box[None]
+                e, a, b = k // (nb * nb), (k // nb) % nb, k % nb
+                if self.is_live(e) and self.ball_on[e]:
+                    q = self.ball_solve(e)  # tiny 3x3 solve, repeated per node: no extra pass
+                    self.ball_node(e, a, b, nb, q)
+                    if a == 0 and b == 0:
+                        self.ball_move(e, q)
+            for k in range(self.E * self.n_max[None]):  # 8: G2P
+                e, i = k // self.n_max[None], k % self.n_max[None]
+                if self.is_live(e) and i < self.n_part[e]:
+                    self.g2p(e, i)
+        self.sub_i[None] += 1
+
+    @ti.func
+    def begin_env(self, e):
+        """Stage 1 of env e: last substep's removals and ball update, then ``env_begin``."""
+        self.compact(e)
+        self.commit_ball(e)
+        self.env_begin(e)
+
+    @ti.func
+    def ball_node(self, e, a, b, nb, q):
+        """Stage 6 at node (a, b) of the nb x nb square around env e's ball."""
+        c = ti.cast(ti.floor(self.ball_x[e] * self.inv_dx), ti.i32) + GHOST - nb // 2
+        i, j = c[0] + a, c[1] + b
+        if 0 <= i < self.NX and 0 <= j < self.NY:
+            self.ball_apply(e, i, j, q)
+
+    @ti.kernel
+    def substep_kernel(self):
+        """One substep, its five loops parallel (CUDA, several CPU threads)."""
+        self.substep_body(False)
+
+    @ti.func
+    def plan(self, n_sub: ti.template(), dt: ti.template()):
+        """The run's substep count and substep of every env; the run starts at substep 0."""
+        for e in range(self.E):
+            self.n_sub[e] = n_sub[e]
+            self.dt_e[e] = dt[e]
+        self.sub_i[None] = 0
+
+    @ti.kernel
+    def run_fused(
+        self,
+        n: ti.i32,
+        n_sub: ti.types.ndarray(ti.i32, ndim=1),
+        dt: ti.types.ndarray(ti.f32, ndim=1),
+    ):
+        """``n`` substeps in one launch, each stage a plain loop (one CPU thread).
+
+        On one thread the parallel loops of ``substep_kernel`` buy nothing and cost a task
+        dispatch each, and their atomic adds stay atomic; inside one serial loop Taichi
+        demotes them to plain adds and the launch is paid once per run. ``n_sub`` and ``dt``
+        are the run's plan (``plan``), ``n`` its largest count.
+        """
+        self.plan(n_sub, dt)
+        ti.loop_config(serialize=True)
+        for _ in range(n):
+            self.substep_body(True)
 
     @ti.kernel
     def finish_kernel(self):

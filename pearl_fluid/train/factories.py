@@ -94,21 +94,15 @@ def init_runtime(cfg: DictConfig, taichi: bool | None = None) -> None:
     np.random.seed(cfg.seed % 2**32)  # noqa: NPY002 - third-party code may use the legacy RNG
     torch.manual_seed(cfg.seed)
     if taichi if taichi is not None else cfg.task.requires_sim:
-        import taichi as ti
+        from pearl_fluid.sim.runtime import init_taichi
 
-        arch = {"cpu": ti.cpu, "cuda": ti.cuda, "auto": None}[cfg.sim.arch]
-        kwargs: dict[str, Any] = dict(
-            default_fp=ti.f64 if cfg.sim.default_fp == "f64" else ti.f32,
-            random_seed=int(cfg.seed),
+        init_taichi(
+            arch=str(cfg.sim.arch),
+            threads=int(cfg.sim.cpu_max_num_threads or 0),
+            seed=int(cfg.seed),
             debug=bool(cfg.sim.debug),
-            log_level=ti.WARN,
+            default_fp=str(cfg.sim.default_fp),
         )
-        if cfg.sim.cpu_max_num_threads:
-            kwargs["cpu_max_num_threads"] = int(cfg.sim.cpu_max_num_threads)
-        if arch is None:
-            ti.init(**kwargs)
-        else:
-            ti.init(arch=arch, **kwargs)
 
 
 def make_family(cfg: DictConfig) -> TaskFamily:

@@ -245,3 +245,19 @@ def test_render_style_is_a_checked_setting() -> None:
     assert make_config({"render_style": "speed"}).render_style == "speed"
     with pytest.raises(ValueError, match="render_style"):
         make_config({"render_style": "oil"})
+
+
+def test_time_step_is_the_envs_setting(env) -> None:
+    """Adaptive by default: every control step lasts exactly the control period."""
+    assert make_config({}).time_step == "adaptive"
+    assert env.sim.solver.cfg.time_step == "adaptive"
+    assert env.sim.step_duration == env.config.control_period
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    subs = env.sim.solver.last_substeps
+    assert 0 < subs[0] <= round(env.config.control_period / env.sim.solver.dt)
+    assert make_config({"time_step": "fixed"}).time_step == "fixed"
+    with pytest.raises(ValueError, match="time_step"):
+        make_config({"time_step": "variable"})
+    with pytest.raises(ValueError, match="time_step"):
+        make_config({"solver": {"time_step": "fixed"}})

@@ -123,8 +123,8 @@ def _xdotool(display: str, *args: str) -> None:
 # within a second or two, which would end the episode before all the inputs are sent.
 WINDOW_SCRIPT = """
 import sys
-import taichi as ti
-ti.init(arch=ti.cpu, cpu_max_num_threads=1, log_level=ti.WARN)
+from pearl_fluid.sim.runtime import init_taichi
+init_taichi("cpu", threads=1)
 from pearl_fluid.envs.ball_lift import BallLift
 from pearl_fluid.envs.play import play
 env = BallLift(config={"ball_walls": True, "max_episode_steps": 400})

@@ -135,8 +135,9 @@ def test_blow_up_flags_one_env_and_freezes_it(solver):
 
 DEBUG_SCRIPT = textwrap.dedent(
     """
-    import numpy as np, taichi as ti
-    ti.init(arch=ti.cpu, debug=True, log_level=ti.ERROR)
+    import numpy as np
+    from pearl_fluid.sim.runtime import init_taichi
+    init_taichi("cpu", debug=True)
     from pearl_fluid.sim import Solver, SolverConfig
     rng = np.random.default_rng(1)
     # every boundary kind once (one compilation: debug builds are slow)

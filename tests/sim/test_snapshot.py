@@ -21,8 +21,8 @@ SCRIPT = textwrap.dedent(
     """
     import sys
     import numpy as np
-    import taichi as ti
-    ti.init(arch=ti.cpu, cpu_max_num_threads=1, log_level=ti.ERROR)
+    from pearl_fluid.sim.runtime import init_taichi
+    init_taichi("cpu", threads=1)
     from pearl_fluid.sim import Solver, SolverConfig
 
     WALLS = {"left": "wall", "right": "wall", "bottom": "wall", "top": "wall"}

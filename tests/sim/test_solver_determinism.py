@@ -2,7 +2,8 @@
 
 Guarantees (docs/sim.md): with one CPU thread a run is bitwise reproducible, and an env gives
 bitwise the same state whether it runs alone or inside a batch (the turbulence is a hash of
-that env's own seed, removals are sorted). With several threads the float atomic adds of P2G
+that env's own seed, removals are sorted, Taichi runs without fast math, and adaptive substeps
+depend on the env's own state only). With several threads the float atomic adds of P2G
 sum in a varying order, so states agree to rounding level over a short run.
 
 The one-thread cases run in a subprocess (the session runtime uses every core), concurrently
@@ -54,22 +55,26 @@ SCENE = textwrap.dedent(
         p, b = s.particles(e), s.balls()
         return {"x": p["x"], "v": p["v"], "ball": np.concatenate([b["pos"][e], b["vel"][e]])}
 
-    def make(n_envs):
-        return Solver(SolverConfig(n_envs=n_envs, max_particles=2000))
+    def make(n_envs, time_step="fixed"):
+        return Solver(SolverConfig(n_envs=n_envs, max_particles=2000, time_step=time_step))
     """
 )
 
 SCRIPT = SCENE + textwrap.dedent(
     """
     import sys
-    import taichi as ti
-    ti.init(arch=ti.cpu, cpu_max_num_threads=1, log_level=ti.ERROR)
+    from pearl_fluid.sim.runtime import init_taichi
+    init_taichi("cpu", threads=1)
     batch, single = make(3), make(1)
     res = {}
     for rep in ("a", "b"):  # the second repetition starts again from reset envs
         for name, st in (("batch", run_batch(batch)), ("single", run_single(single))):
             for k, v in st.items():
                 res[f"{rep}_{name}_{k}"] = v
+    batch, single = make(3, "adaptive"), make(1, "adaptive")
+    for name, st in (("batch", run_batch(batch)), ("single", run_single(single))):
+        for k, v in st.items():
+            res[f"adaptive_{name}_{k}"] = v
     np.savez(sys.argv[1], **res)
     """
 )
@@ -108,6 +113,14 @@ def test_batched_env_equals_single_env_bitwise_on_one_thread(runs):
         np.testing.assert_array_equal(r[f"a_batch_{k}"], r[f"a_single_{k}"], err_msg=k)
 
 
+def test_adaptive_steps_keep_batched_equal_to_single(runs):
+    """Each env sizes its own substeps, so its neighbours in a batch do not change them."""
+    r, _ = runs
+    for k in ("x", "v", "ball"):
+        np.testing.assert_array_equal(r[f"adaptive_batch_{k}"], r[f"adaptive_single_{k}"], k)
+    assert r["adaptive_batch_x"].shape[0] > 100
+
+
 def test_several_threads_agree_to_rounding_level(runs):
     r, multi = runs
     assert multi["x"].shape == r["a_single_x"].shape
@@ -118,8 +131,8 @@ def test_several_threads_agree_to_rounding_level(runs):
 GPU_SCRIPT = SCENE + textwrap.dedent(
     """
     import sys
-    import taichi as ti
-    ti.init(arch=ti.cuda, log_level=ti.ERROR)
+    from pearl_fluid.sim.runtime import init_taichi
+    init_taichi("cuda")
     st = run_batch(make(3))
     np.savez(sys.argv[1], **st)
     """
