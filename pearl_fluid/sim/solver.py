@@ -474,8 +474,12 @@ class Solver(Stages, Readers, Snapshots):
             self._ctrl_dirty = False
 
     def _start(self, mask: np.ndarray) -> None:
-        self._upload()
-        self._k_begin_run(mask)
+        """Select the run's envs; the commanded controls travel with the same launch."""
+        if self._dirty:
+            self.prm.from_numpy(self._prm_np)
+            self._dirty = False
+        self._k_begin_run(mask, self._ctrl, int(self._ctrl_dirty))
+        self._ctrl_dirty = False
 
     # ================================================================== validation helpers
     def _env(self, env: Any) -> int:
@@ -536,11 +540,18 @@ class Solver(Stages, Readers, Snapshots):
         self.ou[e] = ti.math.vec2(0.0, 0.0)
 
     @ti.kernel
-    def _k_begin_run(self, mask: ti.types.ndarray(ti.i32, ndim=1)):
+    def _k_begin_run(
+        self,
+        mask: ti.types.ndarray(ti.i32, ndim=1),
+        ctrl: ti.types.ndarray(ti.f32, ndim=2),
+        new_ctrl: ti.i32,
+    ):
         for e in range(self.E):
             self.live[e] = mask[e]
             if mask[e] == 1:
                 self.ball_imp[e] = ti.math.vec3(0.0, 0.0, 0.0)
+            if new_ctrl:
+                self.tube_ctrl[e] = ti.math.vec2(ctrl[e, 0], ctrl[e, 1])
 
     @ti.kernel
     def _k_plan(
