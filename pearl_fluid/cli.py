@@ -181,7 +181,7 @@ def _play(cfg: DictConfig) -> Any:
     validate(cfg)
     from pearl_fluid.envs.play import play
     from pearl_fluid.train.factories import init_runtime, make_family
-    from pearl_fluid.train.meta_train import resolve_run_dir
+    from pearl_fluid.train.logging import resolve_run_dir
 
     init_runtime(cfg)
     family = make_family(cfg)

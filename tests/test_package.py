@@ -52,3 +52,29 @@ def test_wheel_ships_the_hydra_configs(tmp_path: Path) -> None:
     modules = {str(p.relative_to(ROOT)) for p in (ROOT / "pearl_fluid").rglob("*.py")}
     missing = modules - set(names)
     assert not missing, f"modules left out of the wheel (add to pyproject packages): {missing}"
+
+
+def _imports_of(path: Path) -> set[str]:
+    """The ``pearl_fluid`` modules a source file imports (anywhere in the file)."""
+    import ast
+
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("pearl"):
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names if a.name.startswith("pearl"))
+    return names
+
+
+def test_train_modules_import_one_way() -> None:
+    """Evaluation is its own layer: the two entry points use it and never each other."""
+    train = Path(pearl_fluid.__file__).parent / "train"
+    imports = {p.stem: _imports_of(p) for p in train.glob("*.py")}
+    assert (
+        not {"pearl_fluid.train.meta_train", "pearl_fluid.train.meta_test"} & imports["evaluation"]
+    )
+    assert "pearl_fluid.train.meta_test" not in imports["meta_train"]
+    assert "pearl_fluid.train.meta_train" not in imports["meta_test"]
+    for name in ("run", "rollout", "factories", "logging", "checkpoint", "plots"):
+        assert not {"pearl_fluid.train.meta_train", "pearl_fluid.train.meta_test"} & imports[name]

@@ -17,8 +17,12 @@ import os
 import secrets
 import tempfile
 from collections.abc import Mapping
+from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from omegaconf import DictConfig
 
 METRICS = "metrics.csv"
 SUMMARY = "summary.json"
@@ -283,3 +287,24 @@ class RunLogger:
         if self._wandb is not None:
             self._wandb.finish()
             self._wandb = None
+
+
+def resolve_run_dir(cfg: DictConfig) -> Path:
+    """The run directory: ``train.resume``, else ``run_dir``, else Hydra's output dir.
+
+    Args:
+        cfg: the run config.
+
+    Returns:
+        The directory (not created).
+    """
+    if cfg.train.resume:
+        return Path(cfg.train.resume).expanduser()
+    if cfg.run_dir:
+        return Path(cfg.run_dir).expanduser()
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except ValueError:  # not inside a Hydra app
+        return Path("outputs") / datetime.now().strftime("%Y-%m-%d/%H-%M-%S")

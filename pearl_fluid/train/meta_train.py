@@ -32,7 +32,6 @@ import warnings
 from collections import defaultdict
 from collections.abc import Iterator
 from contextlib import contextmanager
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -42,9 +41,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from pearl_fluid.config import Config, to_yaml, validate
 from pearl_fluid.train import checkpoint as ckpt_io
+from pearl_fluid.train.evaluation import summarize_returns, write_task_rows
 from pearl_fluid.train.factories import init_runtime
-from pearl_fluid.train.logging import RunDirLock, RunLogger, write_json
-from pearl_fluid.train.meta_test import summarize_returns, write_task_rows
+from pearl_fluid.train.logging import RunDirLock, RunLogger, resolve_run_dir, write_json
 from pearl_fluid.train.plots import adaptation_curve, learning_curve, write_video
 from pearl_fluid.train.run import TrainingRun
 
@@ -67,27 +66,6 @@ RESUME_MUTABLE = (
     "render.",
     "play.",
 )
-
-
-def resolve_run_dir(cfg: DictConfig) -> Path:
-    """The run directory: ``train.resume``, else ``run_dir``, else Hydra's output dir.
-
-    Args:
-        cfg: the run config.
-
-    Returns:
-        The directory (not created).
-    """
-    if cfg.train.resume:
-        return Path(cfg.train.resume).expanduser()
-    if cfg.run_dir:
-        return Path(cfg.run_dir).expanduser()
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        return Path(HydraConfig.get().runtime.output_dir)
-    except ValueError:  # not inside a Hydra app
-        return Path("outputs") / datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
 
 
 @contextmanager

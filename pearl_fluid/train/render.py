@@ -90,8 +90,9 @@ def render(cfg: DictConfig, init_taichi: bool = False) -> dict[str, Any]:
         ValueError: neither or both of ``checkpoint`` and ``render.controller`` given, or an
             unknown controller; CheckpointError for a bad checkpoint.
     """
-    from pearl_fluid.train.meta_test import build_agent, horizon_of, load_for_eval
-    from pearl_fluid.train.meta_train import resolve_run_dir
+    from pearl_fluid.train.evaluation import horizon_of
+    from pearl_fluid.train.logging import resolve_run_dir
+    from pearl_fluid.train.meta_test import build_agent, load_for_eval
     from pearl_fluid.train.rollout import adapt
 
     if (cfg.checkpoint is None) == (cfg.render.controller is None):

@@ -20,6 +20,7 @@ from omegaconf import DictConfig
 
 from pearl_fluid.config import to_yaml
 from pearl_fluid.train import checkpoint as ck_io
+from pearl_fluid.train.evaluation import evaluate_adaptation, horizon_of
 from pearl_fluid.train.factories import (
     make_adapter,
     make_agent,
@@ -29,7 +30,6 @@ from pearl_fluid.train.factories import (
     sample_tasks,
 )
 from pearl_fluid.train.logging import RunLogger
-from pearl_fluid.train.meta_test import evaluate_adaptation, horizon_of
 from pearl_fluid.train.rollout import Trajectory, infer_z, run_episodes
 
 
