@@ -21,13 +21,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from pearl_fluid.envs.controllers import (
-    CONTROLLERS,
-    plot_comparison,
-    plot_height_trace,
-    run_controller,
-)
+from pearl_fluid.envs.controllers import CONTROLLERS, run_controller
 from pearl_fluid.envs.play import play, replay_to_video
+from pearl_fluid.envs.traces import plot_comparison, plot_height_trace
 
 
 def play_command(argv: Sequence[str] | None = None) -> dict[str, Any]:

@@ -94,12 +94,8 @@ def run_baselines(args: argparse.Namespace, family: Any, tasks: list, splits: li
     """random, constant and pd on every task in one batched solver."""
     from controllers import search_constant
 
-    from pearl_fluid.envs.controllers import (
-        ConstantController,
-        PDController,
-        RandomController,
-        run_vector_episodes,
-    )
+    from pearl_fluid.envs.controllers import ConstantController, PDController, RandomController
+    from pearl_fluid.envs.episodes import run_vector_episodes
 
     out = Path(args.out_dir) / "baselines.json"
     train = [t for t, s in zip(tasks, splits) if s == "train"]
@@ -128,7 +124,7 @@ def run_baselines(args: argparse.Namespace, family: Any, tasks: list, splits: li
 
 def run_mpc(args: argparse.Namespace, part: str, tasks: list, splits: list) -> None:
     """One MPC mode on every task, one episode after another; each episode stored at once."""
-    from pearl_fluid.envs.controllers import run_episode
+    from pearl_fluid.envs.episodes import run_episode
     from pearl_fluid.envs.mpc import MPCConfig, MPCController, make_mpc_env
     from pearl_fluid.envs.video import write_video
 

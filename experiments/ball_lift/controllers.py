@@ -70,7 +70,8 @@ def search_constant(family: Any, tasks: list, grid: int, steps: int, seed: int) 
         ``{"actions": (G*G, 2), "mean_returns": (G*G,), "best_action": (2,),
         "best_return": float}`` (returns over ``steps``-step episodes, mean over tasks).
     """
-    from pearl_fluid.envs.controllers import ConstantController, run_vector_episodes
+    from pearl_fluid.envs.controllers import ConstantController
+    from pearl_fluid.envs.episodes import run_vector_episodes
 
     axis = np.linspace(-1.0, 1.0, grid)
     cands = np.array([(a, b) for a in axis for b in axis], dtype=np.float32)
@@ -99,12 +100,8 @@ def evaluate(
     family: Any, sets: dict, best_action: np.ndarray, seed: int, steps: int, video: bool
 ) -> dict[str, list[dict]]:
     """Run every controller on train + test tasks (one batch); returns name -> episodes."""
-    from pearl_fluid.envs.controllers import (
-        ConstantController,
-        PDController,
-        RandomController,
-        run_vector_episodes,
-    )
+    from pearl_fluid.envs.controllers import ConstantController, PDController, RandomController
+    from pearl_fluid.envs.episodes import run_vector_episodes
 
     tasks = sets["train"] + sets["test"]
     venv = family.make_vector_env(tasks)

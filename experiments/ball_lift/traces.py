@@ -19,7 +19,7 @@ from the same reset seed ``--seed``, all in one batched solver:
 
 The rollout helpers are the library's own (``pearl_fluid.train.rollout.run_episodes`` and
 ``infer_z`` for the context, ``pearl_fluid.train.meta_test.load_for_eval``/``build_agent`` to
-restore agent and observation adapter, ``pearl_fluid.envs.controllers.run_vector_episodes`` for
+restore agent and observation adapter, ``pearl_fluid.envs.episodes.run_vector_episodes`` for
 the traced episode). Written to ``--out-dir`` (default ``docs/figures/results``):
 
 - ``trained_height.png``: ball height vs time, one row per controller, with the target line and
@@ -200,7 +200,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from omegaconf import OmegaConf
 
     from pearl_fluid.config import compose
-    from pearl_fluid.envs.controllers import PDController, RandomController, run_vector_episodes
+    from pearl_fluid.envs.controllers import PDController, RandomController
+    from pearl_fluid.envs.episodes import run_vector_episodes
     from pearl_fluid.train.factories import init_runtime, oracle_matrix
     from pearl_fluid.train.meta_test import build_agent, load_for_eval
 

@@ -18,19 +18,20 @@ Three baselines to compare learned policies with (as in the seed's Figures 6 to 
 
 Each controller has ``reset(seed)`` and ``act(obs, info) -> (2,) float32``; ``CONTROLLERS``
 maps names to factories ``factory(env=None, task=None, **kwargs)``. ``run_controller`` plays
-episodes and returns returns, actions and the ball-height traces; ``plot_height_trace`` draws
-height vs time with the target line. ``python -m pearl_fluid.commands controllers --help`` runs
-them from the command line.
+episodes of a named controller (through ``episodes.py``) and returns returns, actions and the
+ball-height traces; ``traces.py`` draws them. ``python -m pearl_fluid.commands controllers
+--help`` runs them from the command line.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from pearl_fluid.envs.episodes import run_episode
 
 
 def _sim_of(env: Any) -> Any:
@@ -228,154 +229,6 @@ CONTROLLERS: dict[str, Callable[..., Any]] = {
 }
 
 
-def run_episode(
-    controller: Any, env: Any, seed: int, max_steps: int | None = None, render: bool = False
-) -> dict:
-    """Play one episode with ``controller``.
-
-    Args:
-        controller: has ``act(obs, info)`` (and optionally ``reset(seed)``).
-        env: a Gymnasium env (BallLift: ``info["ball_height"]`` is traced).
-        seed: reset seed.
-        max_steps: stop after this many steps (None = until the episode ends).
-        render: record ``env.render()`` after the reset and after every step (``frames``).
-
-    Returns:
-        dict with ``actions`` (T, 2), ``rewards`` (T,), ``reward_velocity`` (T,) (the
-        velocity term, NaN for envs without it), ``heights`` (T + 1,) m (NaN when the env has
-        no ball), ``times`` (T + 1,) s, ``return``, ``target_height``, ``terminated``,
-        ``ball_left_box``, and with ``render`` ``frames`` (list of (H, W, 3) uint8).
-    """
-    if hasattr(controller, "reset"):
-        controller.reset(seed)
-    obs, info = env.reset(seed=seed)
-    frames = [env.render()] if render else []
-    dt = float(getattr(getattr(env, "sim", None), "step_duration", 1.0))
-    actions, rewards, heights = [], [], [float(info.get("ball_height", math.nan))]
-    reward_v: list[float] = []
-    terminated = left = False
-    t = 0
-    while max_steps is None or t < max_steps:
-        a = controller.act(obs, info)
-        obs, r, terminated, truncated, info = env.step(a)
-        actions.append(np.asarray(a, dtype=np.float32))
-        rewards.append(float(r))
-        reward_v.append(float(info.get("reward_velocity", math.nan)))
-        heights.append(float(info.get("ball_height", math.nan)))
-        left = left or bool(info.get("ball_left_box", False))
-        if render:
-            frames.append(env.render())
-        t += 1
-        if terminated or truncated:
-            break
-    out = {
-        "actions": np.array(actions, dtype=np.float32).reshape(-1, 2),
-        "rewards": np.array(rewards),
-        "reward_velocity": np.array(reward_v),
-        "heights": np.array(heights),
-        "times": dt * np.arange(len(heights)),
-        "return": float(np.sum(rewards)),
-        "target_height": float(info.get("target_height", math.nan)),
-        "terminated": bool(terminated),
-        "ball_left_box": bool(left),
-    }
-    if render:
-        out["frames"] = frames
-    return out
-
-
-def run_vector_episodes(
-    controllers: Sequence[Any],
-    venv: Any,
-    seed: int | Sequence[int],
-    max_steps: int | None = None,
-    render_envs: Sequence[int] = (),
-) -> list[dict]:
-    """One episode in every environment of a batched env, each with its own controller.
-
-    All environments step together (one solver launch per step for ``BallLiftVectorEnv``), so
-    this is the fast way to evaluate a controller on many tasks. Env ``i`` is reset with seed
-    ``seed + i`` (the ``BatchedEnv`` convention) or ``seed[i]`` and gives the episode a single
-    env with that task and seed gives.
-
-    Args:
-        controllers: one controller per environment (``act(obs, info)``, optional
-            ``reset(seed)``); length ``venv.num_envs``.
-        venv: a ``BatchedEnv`` (BallLift: ``info["ball_height"]`` is traced).
-        seed: reset seed of env 0 (env i gets seed + i), or one seed per env.
-        max_steps: steps per episode (None = the env's horizon).
-        render_envs: environments whose RGB frames are recorded every step (``frames``).
-
-    Returns:
-        One ``run_episode``-style dict per environment: ``actions`` (T, 2), ``rewards`` (T,),
-        ``reward_velocity`` (T,), ``heights`` (T + 1,) m, ``times`` (T + 1,) s, ``return``,
-        ``target_height``, ``terminated``, ``ball_left_box``, and for ``render_envs``
-        ``frames`` (list of (H, W, 3) uint8); an environment that terminates early stops
-        contributing (its arrays end there) while the others go on.
-    """
-    n = int(venv.num_envs)
-    if len(controllers) != n:
-        raise ValueError(f"need one controller per env ({n}), got {len(controllers)}")
-    horizon = int(getattr(venv, "max_episode_steps", 0) or 0)
-    steps = horizon if max_steps is None else min(int(max_steps), horizon or int(max_steps))
-    if steps < 1:
-        raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
-    seeds = [int(seed) + i for i in range(n)] if np.isscalar(seed) else [int(x) for x in seed]
-    if len(seeds) != n:
-        raise ValueError(f"need one seed per env ({n}), got {len(seeds)}")
-    for c, s in zip(controllers, seeds):
-        if hasattr(c, "reset"):
-            c.reset(s)
-    obs, infos = venv.reset(seed=seeds)
-    frames: dict[int, list[np.ndarray]] = {int(i): [venv.render(int(i))] for i in render_envs}
-    dt = float(getattr(getattr(venv, "sim", None), "step_duration", 1.0))
-    keys = list(obs)
-    heights = [[float(info.get("ball_height", math.nan))] for info in infos]
-    actions: list[list[np.ndarray]] = [[] for _ in range(n)]
-    rewards: list[list[float]] = [[] for _ in range(n)]
-    reward_v: list[list[float]] = [[] for _ in range(n)]
-    done = np.zeros(n, dtype=bool)
-    terminated = np.zeros(n, dtype=bool)
-    left = np.zeros(n, dtype=bool)
-    for _ in range(steps):
-        batch = np.zeros((n, 2), dtype=np.float32)
-        for i in np.flatnonzero(~done):
-            single = {k: obs[k][i] for k in keys}
-            batch[i] = controllers[i].act(single, infos[i])
-        if done.any():
-            # A finished env cannot step (no autoreset): restart it and ignore what follows.
-            for i in np.flatnonzero(done):
-                venv.reset_env(int(i), seed=seeds[i])
-        obs, r, term, trunc, infos = venv.step(batch)
-        for i in np.flatnonzero(~done):
-            actions[i].append(batch[i].copy())
-            rewards[i].append(float(r[i]))
-            reward_v[i].append(float(infos[i].get("reward_velocity", math.nan)))
-            heights[i].append(float(infos[i].get("ball_height", math.nan)))
-            terminated[i] = bool(term[i])
-            left[i] |= bool(infos[i].get("ball_left_box", False))
-            if int(i) in frames:
-                frames[int(i)].append(venv.render(int(i)))
-        done |= np.asarray(term, dtype=bool) | np.asarray(trunc, dtype=bool)
-    out = [
-        {
-            "actions": np.array(actions[i], dtype=np.float32).reshape(-1, 2),
-            "rewards": np.array(rewards[i]),
-            "reward_velocity": np.array(reward_v[i]),
-            "heights": np.array(heights[i]),
-            "times": dt * np.arange(len(heights[i])),
-            "return": float(np.sum(rewards[i])),
-            "target_height": float(infos[i].get("target_height", math.nan)),
-            "terminated": bool(terminated[i]),
-            "ball_left_box": bool(left[i]),
-        }
-        for i in range(n)
-    ]
-    for i, f in frames.items():
-        out[i]["frames"] = f
-    return out
-
-
 def grid_search_constant(
     env: Any, grid: int = 5, max_steps: int | None = None, episodes: int = 1, seed: int = 0
 ) -> dict[str, Any]:
@@ -458,77 +311,3 @@ def run_controller(
     if getattr(controller, "search", None) is not None:
         out["search"] = controller.search
     return out
-
-
-def plot_height_trace(
-    result: Mapping[str, Any] | Sequence[Mapping[str, Any]],
-    path: str | Path,
-    title: str | None = None,
-) -> Path:
-    """Plot ball height vs time with the target line (one curve per episode) to a PNG.
-
-    Args:
-        result: a ``run_controller`` result, or a list of ``run_episode`` dicts (each with
-            ``times``, ``heights``, ``target_height``).
-        path: output PNG path.
-        title: plot title (default: the controller name and mean return).
-
-    Returns:
-        The PNG path.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    runs = result["episodes"] if isinstance(result, Mapping) else list(result)
-    if not runs:
-        raise ValueError("nothing to plot: no episodes")
-    if title is None and isinstance(result, Mapping) and "controller" in result:
-        title = f"{result['controller']}: return {result['mean_return']:.1f}"
-    fig, ax = plt.subplots(figsize=(6.0, 3.2), dpi=100)
-    for k, run in enumerate(runs):
-        ax.plot(run["times"], run["heights"], lw=1.2, label=f"episode {k}" if k < 5 else None)
-    targets = sorted({round(float(r["target_height"]), 6) for r in runs})
-    for c in targets:
-        ax.axhline(c, color="tab:red", ls="--", lw=1.0)
-    ax.plot([], [], color="tab:red", ls="--", label="target height")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("ball height (m)")
-    if title:
-        ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
-
-
-def plot_comparison(results: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """One panel per controller result (all its episodes), shared axes, to a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(
-        len(results), 1, figsize=(6.0, 2.2 * len(results)), dpi=100, sharex=True, sharey=True
-    )
-    axes = np.atleast_1d(axes)
-    for ax, res in zip(axes, results):
-        for run in res["episodes"]:
-            ax.plot(run["times"], run["heights"], lw=1.1)
-            ax.axhline(run["target_height"], color="tab:red", ls="--", lw=1.0)
-        ax.set_title(f"{res['controller']}: mean return {res['mean_return']:.0f}", fontsize=9)
-        ax.set_ylabel("height (m)")
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path

@@ -104,7 +104,7 @@ def _task_json(env: Any) -> str:
 
 def save_episode(out_dir: Path, episode: dict[str, Any], env: Any, seed: int) -> dict[str, str]:
     """Write ``episode.npz`` and ``episode_height.png`` into ``out_dir``; return their paths."""
-    from pearl_fluid.envs.controllers import plot_height_trace
+    from pearl_fluid.envs.traces import plot_height_trace
 
     out_dir.mkdir(parents=True, exist_ok=True)
     npz = out_dir / "episode.npz"

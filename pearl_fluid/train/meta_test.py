@@ -15,6 +15,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from pearl_fluid.config import validate
+from pearl_fluid.envs.video import write_video
 from pearl_fluid.tasks import TaskFamily
 from pearl_fluid.train import checkpoint as ckpt_io
 from pearl_fluid.train.evaluation import (
@@ -30,7 +31,7 @@ from pearl_fluid.train.factories import (
     make_family,
 )
 from pearl_fluid.train.logging import resolve_run_dir, write_json
-from pearl_fluid.train.plots import adaptation_curve, write_video
+from pearl_fluid.train.plots import adaptation_curve
 
 
 def _run_config(saved_yaml: str, cfg: DictConfig) -> DictConfig:
@@ -171,7 +172,7 @@ def meta_test(
         )
     if frames:
         out["video"] = str(
-            write_video(frames, run_dir / "meta_test_episode.mp4", cfg.logger.video_fps)
+            write_video(run_dir / "meta_test_episode.mp4", frames, cfg.logger.video_fps)
         )
     write_json(run_dir / "meta_test.json", out)
     return out

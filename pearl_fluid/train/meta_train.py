@@ -40,11 +40,12 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from pearl_fluid.config import Config, to_yaml, validate
+from pearl_fluid.envs.video import write_video
 from pearl_fluid.train import checkpoint as ckpt_io
 from pearl_fluid.train.evaluation import summarize_returns, write_task_rows
 from pearl_fluid.train.factories import init_runtime
 from pearl_fluid.train.logging import RunDirLock, RunLogger, resolve_run_dir, write_json
-from pearl_fluid.train.plots import adaptation_curve, learning_curve, write_video
+from pearl_fluid.train.plots import adaptation_curve, learning_curve
 from pearl_fluid.train.run import TrainingRun
 
 # Keys that may differ between a run's saved config and the config resuming it: they change
@@ -356,7 +357,7 @@ def _finish(
         )
     if frames:
         paths["video_mp4"] = str(
-            write_video(frames, run_dir / "eval_episode.mp4", int(cfg.logger.video_fps))
+            write_video(run_dir / "eval_episode.mp4", frames, int(cfg.logger.video_fps))
         )
     c.wall_time_s = wall_before + time.perf_counter() - t_start
     final_meta_test = {k: v for k, v in final.items() if k != "returns"}

@@ -96,34 +96,6 @@ def adaptation_curve(
     return _finish(plt, fig, ax, path)
 
 
-def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | Path, fps: int = 25) -> Path:
-    """Write RGB frames as an H.264 MP4.
-
-    Args:
-        frames: (T, H, W, 3) uint8 frames.
-        path: MP4 destination.
-        fps: frames per second.
-
-    Returns:
-        The MP4 path.
-
-    Raises:
-        ValueError: for an empty clip or frames that are not (H, W, 3) uint8.
-    """
-    import imageio.v3 as iio
-
-    clip = np.asarray(frames)
-    if clip.ndim != 4 or clip.shape[-1] != 3 or clip.shape[0] == 0:
-        raise ValueError(f"video frames must be (T>0, H, W, 3), got shape {clip.shape}")
-    if clip.dtype != np.uint8:
-        raise ValueError(f"video frames must be uint8, got {clip.dtype}")
-    # H.264 with yuv420p needs even sizes; crop one pixel row/column when odd.
-    clip = clip[:, : clip.shape[1] // 2 * 2, : clip.shape[2] // 2 * 2]
-    path = Path(path)
-    iio.imwrite(path, clip, fps=fps, codec="libx264", macro_block_size=1)
-    return path
-
-
 def compare_runs(
     runs: Mapping[str, Sequence[Mapping[str, Any]]],
     path: str | Path,

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig
 
+from pearl_fluid.envs.video import write_video
 from pearl_fluid.train.factories import init_runtime, make_family
-from pearl_fluid.train.plots import write_video
 
 
 def _task(cfg: DictConfig, family: Any) -> Any:
@@ -159,5 +159,5 @@ def render(cfg: DictConfig, init_taichi: bool = False) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     name = "policy" if cfg.checkpoint is not None else f"controller_{cfg.render.controller}"
     path = Path(run_dir) / f"{name}_{cfg.render.split}{int(cfg.render.task_index)}.mp4"
-    video = write_video(frames, path, fps)
+    video = write_video(path, frames, fps)
     return {"video_mp4": str(video), "run_dir": str(run_dir), "source": source, "returns": returns}

@@ -14,11 +14,10 @@ from pearl_fluid.envs.controllers import (
     PDController,
     RandomController,
     grid_search_constant,
-    plot_height_trace,
     run_controller,
-    run_episode,
-    run_vector_episodes,
 )
+from pearl_fluid.envs.episodes import run_episode, run_vector_episodes
+from pearl_fluid.envs.traces import plot_height_trace
 from tests.envs.shared import single_env, vector_env
 
 
