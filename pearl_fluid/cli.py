@@ -153,8 +153,9 @@ def _train(cfg: DictConfig) -> dict[str, Any]:
 
 
 def _test(cfg: DictConfig) -> dict[str, Any]:
-    from pearl_fluid.train.meta_test import meta_test
+    from pearl_fluid.train.meta_test import check_eval_overrides, meta_test
 
+    check_eval_overrides(_overrides(), "pearl-fluid-test")
     validate(cfg)
     out = meta_test(cfg, init_taichi=True)
     _print_outputs(
@@ -166,8 +167,11 @@ def _test(cfg: DictConfig) -> dict[str, Any]:
 
 
 def _render(cfg: DictConfig) -> dict[str, Any]:
+    from pearl_fluid.train.meta_test import check_eval_overrides
     from pearl_fluid.train.render import render
 
+    if cfg.checkpoint:
+        check_eval_overrides(_overrides(), "pearl-fluid-render checkpoint=...")
     validate(cfg)
     out = render(cfg, init_taichi=True)
     _print_outputs(f"video of {out['source']} written", out)

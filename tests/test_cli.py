@@ -64,6 +64,17 @@ def test_test_and_render_entry_points_use_the_checkpoint(trained: Path, tmp_path
     assert video.stat().st_size > 0
 
 
+@pytest.mark.parametrize("override", ["task=ball_lift", "algo=sac", "encoder.latent_dim=3"])
+def test_test_refuses_overrides_the_checkpoint_would_ignore(
+    trained: Path, tmp_path: Path, override: str
+) -> None:
+    out = tmp_path / "t"
+    proc = _run("test_main", f"checkpoint={trained}", override, f"hydra.run.dir={out}")
+    assert proc.returncode == 2
+    assert override in proc.stderr and "meta_test.task_params" in proc.stderr
+    assert not (out / "meta_test.json").exists()
+
+
 def test_resume_entry_point_needs_only_the_run_dir(trained: Path, tmp_path: Path) -> None:
     run = tmp_path / "run"
     subprocess.run(["cp", "-r", str(trained), str(run)], check=True)

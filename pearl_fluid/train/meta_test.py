@@ -33,9 +33,41 @@ from pearl_fluid.train.factories import (
 from pearl_fluid.train.logging import resolve_run_dir, write_json
 from pearl_fluid.train.plots import adaptation_curve
 
+# What an evaluation of a checkpoint takes from the current command line; the rest (task,
+# algorithm, networks, training) is the checkpoint's own. The simulator's runtime (backend,
+# threads, debug mode) is the machine's, not the checkpoint's.
+EVAL_KEYS = ("meta_test", "render", "logger", "seed", "device", "checkpoint", "run_dir")
+SIM_RUNTIME_KEYS = ("arch", "cpu_max_num_threads", "debug")
+
+
+def check_eval_overrides(overrides: list[str], command: str) -> None:
+    """Refuse command-line overrides an evaluation of a checkpoint would silently ignore.
+
+    Args:
+        overrides: Hydra's task overrides (``key=value``, ``+key=value``, ``group=option``).
+        command: the entry point's name, for the message.
+
+    Raises:
+        ValueError: naming the first ignored override and what to use instead.
+    """
+    allowed = EVAL_KEYS + tuple(f"sim.{k}" for k in SIM_RUNTIME_KEYS)
+    for item in overrides:
+        key = item.split("=", 1)[0].lstrip("~+")
+        if key.split(".")[0] in ("hydra", "experiment", "debug"):
+            continue
+        if key in allowed or key.split(".")[0] in EVAL_KEYS:
+            continue
+        raise ValueError(
+            f"{command} takes the task, algorithm, networks and simulator from the "
+            f"checkpoint, so the override {item!r} would be ignored; change the simulators "
+            "under test with meta_test.task_params.<name>=... (e.g. "
+            "'+meta_test.task_params.ranges.sound_speed=[10,12]'), or train a new run"
+        )
+
 
 def _run_config(saved_yaml: str, cfg: DictConfig) -> DictConfig:
-    """The checkpoint's config with the current ``meta_test``/``render``/``logger``/``seed``.
+    """The checkpoint's config with the current ``meta_test``/``render``/``logger``/``seed``
+    and simulator runtime (``sim.arch``, ``sim.cpu_max_num_threads``, ``sim.debug``).
 
     ``meta_test.task_params`` (if any) is merged over the checkpoint's ``task.params``: the same
     trained agent meets a changed family (e.g. an unseen material), everything else unchanged.
@@ -43,8 +75,10 @@ def _run_config(saved_yaml: str, cfg: DictConfig) -> DictConfig:
     from pearl_fluid.config import Config
 
     base = OmegaConf.merge(OmegaConf.structured(Config), yaml.safe_load(saved_yaml))
-    for key in ("meta_test", "render", "logger", "seed", "device", "checkpoint", "run_dir"):
+    for key in EVAL_KEYS:
         base[key] = cfg[key]
+    for key in SIM_RUNTIME_KEYS:
+        base.sim[key] = cfg.sim[key]
     overrides = cfg.meta_test.get("task_params") or {}
     if overrides:
         base.task.params = OmegaConf.merge(base.task.params, overrides)
