@@ -12,6 +12,8 @@ Nothing here imports Taichi, so the configuration can be built and checked on an
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,6 +29,14 @@ def _ballift_boundary() -> dict[str, str]:
     return {"left": "open", "right": "open", "bottom": "open", "top": "bounce"}
 
 
+GHOST = 2  # ghost nodes on each side of the domain (index offset of physical node 0)
+# Words (4 bytes) of solver memory per particle slot (x 2, v 2, C 4, F 4, J, vol, material and
+# the removal list) and per grid node (momentum 2, mass), per environment.
+WORDS_PER_PARTICLE = 16
+WORDS_PER_NODE = 3
+# A solver whose substeps each touch more than this many grid nodes and particle slots is
+# warned about as very slow (~1 s per simulated 0.04 s on one CPU core at ~1e8 per second).
+SLOW_WORK_PER_STEP = 1e8
 TIME_STEPS = ("fixed", "adaptive")
 FUSE_SUBSTEPS = ("auto", "on", "off")
 
@@ -141,6 +151,39 @@ class SolverConfig:
         return self.cfl * self.dx / (self.max_sound_speed + self.max_speed)
 
     @property
+    def grid_nodes(self) -> int:
+        """Grid nodes per environment, ghosts included."""
+        nx, ny = self.cells
+        return (nx + 2 * GHOST + 1) * (ny + 2 * GHOST + 1)
+
+    def memory_bytes(self) -> int:
+        """Memory of the solver's particle and grid fields in bytes (what dominates)."""
+        words = self.max_particles * WORDS_PER_PARTICLE + self.grid_nodes * WORDS_PER_NODE
+        return 4 * self.n_envs * words
+
+    def _check_resources(self) -> None:
+        """Refuse a solver that cannot fit this machine's memory, warn about a very slow one."""
+        need = self.memory_bytes()
+        avail = available_memory()
+        if self.arch != "cuda" and avail is not None and need > 0.8 * avail:
+            raise ValueError(
+                f"max_particles={self.max_particles}, n_grid={self.n_grid} and n_envs="
+                f"{self.n_envs} need about {need / 2**30:.1f} GiB of solver fields, more than "
+                f"80 % of this machine's available memory ({avail / 2**30:.1f} GiB); lower "
+                "max_particles, n_grid or the number of environments"
+            )
+        substeps = 0.04 / self.dt
+        work = self.n_envs * (self.max_particles + self.grid_nodes) * substeps
+        if self.arch != "cuda" and work > SLOW_WORK_PER_STEP:
+            warnings.warn(
+                f"n_grid={self.n_grid}, max_particles={self.max_particles}, n_envs={self.n_envs}:"
+                f" {substeps:.0f} substeps per 0.04 s, each over up to "
+                f"{self.n_envs * (self.max_particles + self.grid_nodes):.3g} particles and grid "
+                f"nodes: about {work:.2g} per 0.04 s control step, which takes seconds on a CPU",
+                stacklevel=3,
+            )
+
+    @property
     def max_viscosity(self) -> float:
         """Explicit-diffusion limit on viscosity in Pa*s: nu dt / dx^2 <= 1/4 in 2D."""
         return 0.25 * self.density * self.dx**2 / self.dt
@@ -190,6 +233,7 @@ class SolverConfig:
         _int(self.seed, "seed", 0, 2**31 - 1)
         for name in PARAMS:
             validate_param(self, name, self.default_params()[name], self.default_params())
+        self._check_resources()
 
     def boundary_codes(self) -> tuple[int, int, int, int]:
         """Integer boundary codes for (left, right, bottom, top); missing sides are walls."""
@@ -373,3 +417,18 @@ def _pair(value: Any, name: str, positive: bool = False) -> tuple[float, float]:
     lo = 1e-9 if positive else -math.inf
     out = (_real(a, name, lo, math.inf), _real(b, name, lo, math.inf))
     return out
+
+
+def available_memory() -> int | None:
+    """This machine's available memory in bytes (Linux ``MemAvailable``), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None

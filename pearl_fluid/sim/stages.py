@@ -22,7 +22,7 @@ is frozen in the state that produced the flag.
 
 import taichi as ti
 
-from .config import SolverConfig
+from .config import GHOST, SolverConfig
 from .emitter import axis, normal_pair, ou_step
 from .materials import WATER, jelly_stress, water_stress
 from .rigid import ball_normal, box_sdf, contact_projector, rigid_jacobian
@@ -52,7 +52,6 @@ FLAG_NONFINITE = 1  # a particle or the ball left the finite numbers
 FLAG_CFL = 2  # a particle moved more than one cell in one substep (the state is not trustworthy)
 
 OPEN, WALL, STICKY, BOUNCE = 0, 1, 2, 3
-GHOST = 2  # ghost nodes on each side of the domain (index offset of physical node 0)
 SKIN = 0.3  # ball skin in particle spacings (see Stages.__init__)
 
 

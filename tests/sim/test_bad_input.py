@@ -127,3 +127,20 @@ def test_messages_state_the_allowed_range(solver):
 def test_solver_rejects_non_config(taichi_cpu):
     with pytest.raises(TypeError, match="SolverConfig"):
         Solver({"n_envs": 1})
+
+
+def test_a_solver_that_cannot_fit_memory_is_refused_with_the_estimate(monkeypatch):
+    import pearl_fluid.sim.config as sim_config
+
+    monkeypatch.setattr(sim_config, "available_memory", lambda: 4 * 2**30)
+    cfg = SolverConfig(max_particles=1 << 22, n_envs=128)  # 32 GiB of particle fields
+    assert cfg.memory_bytes() > 30 * 2**30
+    with pytest.raises(ValueError, match=r"max_particles=4194304.*32\.\d GiB.*4\.0 GiB"):
+        cfg.validate()
+    SolverConfig(max_particles=4096, n_envs=4).validate()  # the preset fits
+
+
+def test_a_very_slow_solver_is_warned_about():
+    with pytest.warns(UserWarning, match="n_grid=1024"):
+        SolverConfig(n_grid=1024).validate()
+    SolverConfig(n_grid=1024, arch="cuda").validate()  # the CPU estimate says nothing of a GPU
