@@ -69,7 +69,7 @@ def write_json(path: str | Path, data: Mapping[str, Any]) -> Path:
 
 
 def read_metrics(path: str | Path) -> list[dict[str, Any]]:
-    """Read a ``metrics.csv`` back as rows of floats (empty cells become ``None``).
+    """Read a ``metrics.csv`` back as rows of numbers (empty cells become ``None``).
 
     Args:
         path: the CSV file.
@@ -80,8 +80,34 @@ def read_metrics(path: str | Path) -> list[dict[str, Any]]:
     rows = []
     with open(path, newline="") as f:
         for row in csv.DictReader(f):
-            rows.append({k: (float(v) if v not in ("", None) else None) for k, v in row.items()})
+            rows.append({k: _number(v) for k, v in row.items()})
     return rows
+
+
+def _number(text: str | None) -> int | float | None:
+    """A CSV cell as written: ints stay ints (so a resumed run rewrites "17", not "17.0")."""
+    if text in ("", None):
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def remove_stale_temporaries(run_dir: Path) -> list[Path]:
+    """Delete the ``*.tmp`` files of atomic writes that a killed run left in ``run_dir``.
+
+    Only call it while holding the run's lock: then no writer of those files is alive.
+
+    Returns:
+        The files removed.
+    """
+    if not run_dir.is_dir():
+        return []
+    stale = [p for p in (*run_dir.glob("*.tmp"), *run_dir.glob("checkpoints/*.tmp"))]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
 
 
 LOCK = ".lock"

@@ -44,7 +44,13 @@ from pearl_fluid.envs.video import write_video
 from pearl_fluid.train import checkpoint as ckpt_io
 from pearl_fluid.train.evaluation import summarize_returns, write_task_rows
 from pearl_fluid.train.factories import init_runtime
-from pearl_fluid.train.logging import RunDirLock, RunLogger, resolve_run_dir, write_json
+from pearl_fluid.train.logging import (
+    RunDirLock,
+    RunLogger,
+    remove_stale_temporaries,
+    resolve_run_dir,
+    write_json,
+)
 from pearl_fluid.train.plots import adaptation_curve, learning_curve
 from pearl_fluid.train.run import TrainingRun
 
@@ -104,6 +110,13 @@ def check_resume(state: dict[str, Any], cfg: DictConfig) -> None:
             "the run's own settings (its config.yaml), changing only: "
             + ", ".join(k.rstrip(".") for k in RESUME_MUTABLE)
         )
+    done = int(state["state"]["iteration"])
+    if int(cfg.train.num_iterations) < done:
+        raise ckpt_io.CheckpointError(
+            f"cannot resume {state['path']} with train.num_iterations={cfg.train.num_iterations}:"
+            f" the run has already done {done} iterations; give at least {done} (the same "
+            "number only finishes it: evaluation and summary), or more to extend it"
+        )
 
 
 def planned_env_steps(cfg: DictConfig) -> int:
@@ -141,6 +154,7 @@ def meta_train(cfg: DictConfig) -> dict[str, Any]:
 
 
 def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    remove_stale_temporaries(run_dir)  # under the lock: no other writer is alive
     state = None
     checkpointed = (run_dir / "checkpoints" / ckpt_io.LAST).is_file()
     if cfg.train.resume and (checkpointed or not (run_dir / "metrics.csv").exists()):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import signal
@@ -139,6 +140,29 @@ def test_resume_refuses_a_changed_config_and_an_existing_dir(tmp_path: Path) -> 
     (tmp_path / "empty").mkdir()
     with pytest.raises(ck.CheckpointError, match="no checkpoint in run directory"):
         meta_train(_cfg(tmp_path / "x", f"train.resume={tmp_path / 'empty'}"))
+
+
+def test_resume_bookkeeping_num_iterations_temporaries_and_integer_rows(tmp_path: Path) -> None:
+    common = ("logger.video=false", "logger.plots=false")
+    run = tmp_path / "run"
+    meta_train(_cfg(run, "train.num_iterations=2", *common))
+    config_before = (run / "config.yaml").read_text()
+    shorter = _cfg(run, "train.num_iterations=1", *common)
+    shorter.train.resume = str(run)
+    with pytest.raises(ck.CheckpointError, match="already done 2 iterations"):
+        meta_train(shorter)
+    assert (run / "config.yaml").read_text() == config_before  # not rewritten to 1
+    stale = [run / "metrics.csv.x1.tmp", run / "checkpoints" / "last.pt.x2.tmp"]
+    for path in stale:
+        path.write_bytes(b"")  # what a kill during an atomic write leaves
+    longer = _cfg(run, "train.num_iterations=3", *common)
+    longer.train.resume = str(run)
+    meta_train(longer)
+    assert not any(p.exists() for p in stale)
+    with open(run / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["iteration"] for r in rows] == ["0", "1", "2", "3"]  # no "1.0" after a resume
+    assert rows[1]["env_steps"] == str(int(float(rows[1]["env_steps"])))
 
 
 KILL_SCRIPT = """
