@@ -22,10 +22,15 @@ not count time the thread sat descheduled behind other processes), and their rat
 Every worker runs torch on one thread. Absolute rates depend on the machine and its load;
 compare the ratio of the same run.
 
+``--compile`` turns on ``algo.compile`` (``torch.compile`` of the update's losses) on the
+working-tree side only; the revision stays eager. The first warm-up update, which compiles, is
+timed on its own and reported; the timed blocks start after the warm-up.
+
 Usage:
     python experiments/bench_train.py                      # against 7a214ec
     python experiments/bench_train.py --rev HEAD~3 --rounds 30 --block 50
     python experiments/bench_train.py --quick              # 6 rounds of 20 updates
+    python experiments/bench_train.py --compile            # compiled working tree vs eager rev
 """
 
 from __future__ import annotations
@@ -68,7 +73,7 @@ def preset_sizes() -> dict:
     }
 
 
-def build(sizes: dict, seed: int):
+def build(sizes: dict, seed: int, compile_update: bool = False):
     """The agent and buffers of whatever ``pearl_fluid`` is importable, filled with synthetic
     transitions; returns a function doing one trainer update."""
     import numpy as np
@@ -77,6 +82,8 @@ def build(sizes: dict, seed: int):
     from pearl_fluid.data.buffer import MultiTaskReplayBuffer
 
     s = sizes
+    # Only a tree that has the field gets it, so an older revision builds as it always did.
+    extra = {"compile": True} if compile_update else {}
     cfg = AgentConfig(
         latent_dim=s["latent_dim"],
         hidden_sizes=tuple(s["hidden_sizes"]),
@@ -84,6 +91,7 @@ def build(sizes: dict, seed: int):
         kl_lambda=s["kl_lambda"],
         use_next_obs_in_context=s["use_next_obs_in_context"],
         seed=seed,
+        **extra,
     )
     agent = PEARLAgent(OBS_DIM, ACTION_DIM, cfg)
     rl = MultiTaskReplayBuffer(s["num_tasks"], OBS_DIM, ACTION_DIM, s["capacity"])
@@ -117,11 +125,12 @@ def build(sizes: dict, seed: int):
     return train_step
 
 
-def worker(sizes: dict, seed: int) -> None:
+def worker(sizes: dict, seed: int, compile_update: bool = False) -> None:
     """Build the learner, then serve timing requests.
 
     Protocol (one JSON object per line): the worker first writes ``{"ready": ..., "source":
-    path}``; each request ``{"n": N}`` on stdin is answered with ``{"wall": s, "cpu": s}``
+    path, "first_update": s}`` (the first update's wall time: the compile time when
+    compiling); each request ``{"n": N}`` on stdin is answered with ``{"wall": s, "cpu": s}``
     for N updates; an empty line ends the worker.
     """
     import torch
@@ -129,10 +138,14 @@ def worker(sizes: dict, seed: int) -> None:
     torch.set_num_threads(1)
     import pearl_fluid
 
-    train_step = build(sizes, seed)
-    for _ in range(WARMUP):
+    train_step = build(sizes, seed, compile_update)
+    t0 = time.perf_counter()
+    train_step()
+    first = time.perf_counter() - t0
+    for _ in range(WARMUP - 1):
         train_step()
-    print(json.dumps({"ready": True, "source": str(Path(pearl_fluid.__file__).parent)}), flush=True)
+    hello = {"ready": True, "source": str(Path(pearl_fluid.__file__).parent), "first_update": first}
+    print(json.dumps(hello), flush=True)
     for line in sys.stdin:
         if not line.strip():
             break
@@ -166,12 +179,14 @@ def checkout(rev: str) -> tuple[Path, str]:
 class Side:
     """One worker process running the learner of the source tree at ``root``."""
 
-    def __init__(self, name: str, root: Path, sizes: dict, seed: int) -> None:
+    def __init__(
+        self, name: str, root: Path, sizes: dict, seed: int, compile_update: bool = False
+    ) -> None:
         self.name = name
         env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(sizes)]
         self.proc = subprocess.Popen(
-            [*cmd, "--seed", str(seed)],
+            [*cmd, "--seed", str(seed), *(["--compile"] if compile_update else [])],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,
@@ -180,6 +195,7 @@ class Side:
         )
         hello = json.loads(self.proc.stdout.readline())
         self.source = hello["source"]
+        self.first_update = float(hello["first_update"])
         if Path(self.source).resolve() != (root / "pearl_fluid").resolve():
             raise RuntimeError(f"{name}: worker imported {self.source}, not {root}/pearl_fluid")
         self.wall: list[float] = []
@@ -205,10 +221,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--block", type=int, default=50, help="updates per block")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="6 rounds of 20 updates")
+    parser.add_argument(
+        "--compile", action="store_true", help="algo.compile on the working-tree side only"
+    )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker is not None:
-        worker(json.loads(args.worker), args.seed)
+        worker(json.loads(args.worker), args.seed, args.compile)
         return
     if args.quick:
         args.rounds, args.block = 6, 20
@@ -217,7 +236,13 @@ def main(argv: list[str] | None = None) -> None:
     sizes = preset_sizes()
     rev_root, sha = checkout(args.rev)
     sides = [
-        Side("working tree", ROOT, sizes, args.seed),
+        Side(
+            "working tree" + (" (compiled)" if args.compile else ""),
+            ROOT,
+            sizes,
+            args.seed,
+            args.compile,
+        ),
         Side(f"rev {sha}", rev_root, sizes, args.seed),
     ]
     try:
@@ -235,14 +260,16 @@ def main(argv: list[str] | None = None) -> None:
         f"{s['batch_size']}, context {s['embedding_batch_size']}, obs {OBS_DIM}, action "
         f"{ACTION_DIM}; 1 torch thread; {args.rounds} interleaved rounds of {args.block} updates"
     )
-    header = f"{'side':<20} {'updates/s (wall)':>17} {'updates/s (cpu)':>16} {'ms/update':>10}"
+    for side in sides:
+        print(f"{side.name}: first update (compiling, if on) {side.first_update:.1f} s")
+    header = f"{'side':<24} {'updates/s (wall)':>17} {'updates/s (cpu)':>16} {'ms/update':>10}"
     print(header)
     print("-" * len(header))
     med = [(float(np.median(x.wall)), float(np.median(x.cpu))) for x in sides]
     for side, (wall, cpu) in zip(sides, med):
-        print(f"{side.name:<20} {wall:>17.1f} {cpu:>16.1f} {1e3 / cpu:>10.2f}")
+        print(f"{side.name:<24} {wall:>17.1f} {cpu:>16.1f} {1e3 / cpu:>10.2f}")
     ratio_wall, ratio_cpu = med[0][0] / med[1][0], med[0][1] / med[1][1]
-    print(f"{'ratio':<20} {ratio_wall:>16.2f}x {ratio_cpu:>15.2f}x")
+    print(f"{'ratio':<24} {ratio_wall:>16.2f}x {ratio_cpu:>15.2f}x")
 
 
 if __name__ == "__main__":

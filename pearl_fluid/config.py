@@ -101,6 +101,7 @@ class AlgoConfig:
     init_alpha: float = 1.0  # initial temperature (twin_target_auto_alpha only)
     target_entropy: float | None = None  # auto-alpha target (None = -action_dim)
     matmul_dtype: str = "float32"  # "bfloat16": bf16 matrix products in the update (autocast)
+    compile: bool = False  # torch.compile the update's losses (tens of seconds at the first update)
 
 
 @dataclass

@@ -86,6 +86,11 @@ class AgentConfig:
             state, network outputs and losses; mixed precision, not in oyster). On CPUs with
             AMX or AVX-512 BF16 this makes the products several times faster
             (docs/algorithms.md, "Speed"); elsewhere it can be slower. Acting is float32.
+        compile: run the update's losses (forward and backward, not the optimizer step)
+            through ``torch.compile`` (inductor, static shapes, one graph). Same losses and
+            gradients as eager up to float rounding and the same sampling stream (the noise is
+            drawn outside the graph); compiling costs tens of seconds at the first update and
+            again for every new batch shape (docs/algorithms.md, "Update throughput").
     """
 
     latent_dim: int = 5
@@ -111,6 +116,7 @@ class AgentConfig:
     target_entropy: float | None = None
     seed: int | None = None
     matmul_dtype: str = "float32"
+    compile: bool = False
 
     def validate(self) -> None:
         """Raise ``ValueError`` / ``TypeError`` naming the first invalid field."""
@@ -143,6 +149,8 @@ class AgentConfig:
             raise ValueError(
                 f"matmul_dtype must be one of {tuple(MATMUL_DTYPES)}, got {self.matmul_dtype!r}"
             )
+        if not isinstance(self.compile, bool):
+            raise TypeError(f"compile must be a bool, got {self.compile!r}")
 
     def architecture(self) -> dict[str, Any]:
         """The shape-defining fields as plain Python values (stored in checkpoints)."""
@@ -151,6 +159,33 @@ class AgentConfig:
             v = getattr(self, name)
             out[name] = [int(x) for x in v] if name.endswith("hidden_sizes") else v
         return out
+
+
+def _inductor_keeping_relu_backward(gm: torch.fx.GraphModule, example_inputs: list) -> Any:
+    """``torch.compile`` backend: inductor with ReLU's gradient (``threshold_backward``) left as
+    one ATen kernel instead of its decomposition.
+
+    Decomposed, the gradient becomes ``where(out <= 0, 0, grad)`` and the partitioner saves the
+    bool mask ``out <= 0`` from the forward wherever the backward does not keep ``out`` anyway
+    (the policy loss's pass through the critics with detached weights). Inductor's CPU code
+    stores and loads such masks at about 13 ns per element on AVX2, against 0.7 ns for ATen:
+    with the decomposition the compiled update ran at 0.91x of eager 7a214ec, kept as ATen at
+    1.21x (the backward reads the saved float output). This private entry point
+    (``compile_fx`` with a decomposition table) is kept for that gain (docs/algorithms.md,
+    "Update throughput").
+
+    The compile caches are off for it: their keys do not cover the decomposition table, so a
+    graph cached by a default-inductor compile of the same code would be taken instead.
+    """
+    from torch._inductor.compile_fx import compile_fx
+    from torch._inductor.decomposition import select_decomp_table
+
+    keep = {torch.ops.aten.threshold_backward.default, torch.ops.aten.threshold_backward.grad_input}
+    table = {op: fn for op, fn in select_decomp_table().items() if op not in keep}
+    with torch._functorch.config.patch(enable_autograd_cache=False):
+        return compile_fx(
+            gm, example_inputs, config_patches={"fx_graph_cache": False}, decompositions=table
+        )
 
 
 def _to_plain(cfg: AgentConfig) -> dict[str, Any]:
@@ -223,6 +258,15 @@ class PEARLAgent:
         # walking the modules every update costs more than the Polyak step itself.
         self._target_pairs = self.nets.target_pairs()
         self._params = [p for g in self.optimizer.param_groups for p in g["params"]]
+        # A compiled function, not compiled modules: state_dict keys stay those of the modules.
+        self._loss = self._total_loss
+        if cfg.compile:
+            self._loss = torch.compile(
+                self._total_loss,
+                backend=_inductor_keeping_relu_backward,
+                dynamic=False,
+                fullgraph=True,
+            )
 
     # ---------------------------------------------------------------------------- properties
     @property
@@ -404,11 +448,12 @@ class PEARLAgent:
         t = batch.obs.shape[0]
         dev = self.device
         flat = tuple(x.to(dev, torch.float32).reshape(n, -1) for x in batch)
+        noise = self._draw_noise(t, n)
         autocast_dtype = MATMUL_DTYPES[self.cfg.matmul_dtype]
         with torch.autocast(
             dev.type, dtype=autocast_dtype or torch.bfloat16, enabled=autocast_dtype is not None
         ):
-            total, metrics = self._total_loss(flat, context, t)
+            total, metrics = self._loss(flat, context, noise, t)
         for p in self._params:  # zero_grad(set_to_none=True) without its per-call bookkeeping
             p.grad = None
         total.backward()
@@ -420,16 +465,35 @@ class PEARLAgent:
         values = torch.stack([metrics[k].float() for k in names]).tolist()
         return dict(zip(names, values))
 
+    def _draw_noise(self, t: int, n: int) -> tuple[torch.Tensor | None, ...]:
+        """The update's standard normal noise from the agent's generator, in the order the
+        losses use it: (z's eps (T, L), the next action's (N, A), the action's (N, A)), with
+        ``None`` for what this agent does not sample."""
+        g, dev = self.generator, self.device
+        eps_z = next_pi = None
+        if self.encoder is not None and self.cfg.use_information_bottleneck:
+            eps_z = torch.randn((t, self.latent_dim), generator=g, device=dev)
+        if self.nets.variant == "twin_target_auto_alpha":
+            next_pi = torch.randn((n, self.action_dim), generator=g, device=dev)
+        pi = torch.randn((n, self.action_dim), generator=g, device=dev)
+        return eps_z, next_pi, pi
+
     def _total_loss(
-        self, flat: tuple[torch.Tensor, ...], context: torch.Tensor | None, t: int
+        self,
+        flat: tuple[torch.Tensor, ...],
+        context: torch.Tensor | None,
+        noise: tuple[torch.Tensor | None, ...],
+        t: int,
     ) -> tuple[torch.Tensor, losses.Metrics]:
         """The summed loss of one update (every network's, plus the KL) and its metrics.
 
         Args:
             flat: obs, actions, rewards, next_obs, terminals of the batch, each (T * B, ...).
             context: (T, N, C) or ``None``.
+            noise: from :meth:`_draw_noise`.
             t: number of tasks T.
         """
+        eps_z, next_pi_noise, pi_noise = noise
         obs, actions, rewards, next_obs, terminals = flat
         n = obs.shape[0]
         dev = self.device
@@ -439,7 +503,7 @@ class PEARLAgent:
         if self.encoder is not None:
             posterior = self.encoder(context.to(dev, torch.float32))
             if self.cfg.use_information_bottleneck:
-                z = posterior.rsample(self.generator)
+                z = posterior.rsample(eps=eps_z)
                 kl_term, m = losses.kl_loss(
                     posterior.mean, posterior.var, self.cfg.kl_lambda, posterior.log_det
                 )
@@ -465,7 +529,8 @@ class PEARLAgent:
             cfg.policy_mean_reg,
             cfg.policy_std_reg,
             cfg.policy_pre_activation_reg,
-            self.generator,
+            pi_noise=pi_noise,
+            next_pi_noise=next_pi_noise,
         )
         metrics.update(m)
         total = sum(loss_terms.values())

@@ -133,6 +133,8 @@ def sac_losses(
     policy_std_reg: float = 0.0,
     policy_pre_activation_reg: float = 0.0,
     generator: torch.Generator | None = None,
+    pi_noise: torch.Tensor | None = None,
+    next_pi_noise: torch.Tensor | None = None,
 ) -> tuple[dict[str, torch.Tensor], losses.Metrics]:
     """All SAC losses of one step, each reaching only its own network.
 
@@ -155,7 +157,10 @@ def sac_losses(
         policy_mean_reg: weight of ``mean(mu^2)``.
         policy_std_reg: weight of ``mean(log sigma^2)``.
         policy_pre_activation_reg: weight of ``mean(sum u^2)``.
-        generator: torch generator for the policy's noise.
+        generator: torch generator for the policy's noise (drawn for the next action first).
+        pi_noise: the policy sample's standard normal noise, shape (N, A); ``None`` draws it
+            from ``generator``.
+        next_pi_noise: the same for the next action (auto-alpha variant), shape (N, A).
 
     Returns:
         ``(losses, metrics)``: ``losses`` maps ``"qf"``, ``"policy"`` and ``"vf"`` or
@@ -171,7 +176,7 @@ def sac_losses(
     # Critic target (constant).
     with torch.no_grad():
         if auto_alpha:
-            nxt = nets.policy(_cat(next_obs, z_d), generator=generator)
+            nxt = nets.policy(_cat(next_obs, z_d), generator=generator, noise=next_pi_noise)
             next_q = nets.qf_target(next_obs, nxt.action, z_d)
             y = losses.twin_target_backup(
                 rewards, terminals, next_q, nxt.log_prob, alpha, discount, reward_scale
@@ -186,7 +191,7 @@ def sac_losses(
 
     # Policy: critics with detached weights, so only the policy gets this gradient (and the
     # backward runs only the minimizing critic of each row).
-    pi = nets.policy(obs_zd, generator=generator)
+    pi = nets.policy(obs_zd, generator=generator, noise=pi_noise)
     min_q_new = nets.qf.min_q(obs, pi.action, z_d)
     out["policy"], m = losses.policy_loss(
         pi.log_prob,

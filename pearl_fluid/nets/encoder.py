@@ -60,18 +60,23 @@ class GaussianPosterior(NamedTuple):
     scale: torch.Tensor | None = None
     log_det: torch.Tensor | None = None
 
-    def rsample(self, generator: torch.Generator | None = None) -> torch.Tensor:
+    def rsample(
+        self, generator: torch.Generator | None = None, eps: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Reparameterized sample ``z = mean + sqrt(var) * eps`` (``mean + S eps`` when full).
 
         Args:
             generator: torch generator for ``eps`` (``None``: the global one).
+            eps: standard normal noise drawn by the caller, shape (T, L); ``None`` draws it
+                from ``generator`` (a compiled update passes it, as a graph takes no generator).
 
         Returns:
             ``z``, shape (T, L).
         """
-        eps = torch.randn(
-            self.mean.shape, generator=generator, device=self.mean.device, dtype=self.mean.dtype
-        )
+        if eps is None:
+            eps = torch.randn(
+                self.mean.shape, generator=generator, device=self.mean.device, dtype=self.mean.dtype
+            )
         if self.scale is not None:
             return self.mean + (self.scale @ eps.unsqueeze(-1)).squeeze(-1)
         return self.mean + self.var.sqrt() * eps

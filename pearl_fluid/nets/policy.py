@@ -98,6 +98,7 @@ class TanhGaussianPolicy(nn.Module):
         x: torch.Tensor,
         deterministic: bool = False,
         generator: torch.Generator | None = None,
+        noise: torch.Tensor | None = None,
     ) -> PolicyOutput:
         """Sample (reparameterized) or take the mean action.
 
@@ -105,6 +106,8 @@ class TanhGaussianPolicy(nn.Module):
             x: inputs, shape (N, in_dim).
             deterministic: return ``tanh(mean)`` (evaluation) instead of a sample.
             generator: torch generator for the Gaussian noise (``None``: the global one).
+            noise: standard normal noise drawn by the caller, shape (N, A); ``None`` draws it
+                from ``generator`` (a compiled update passes it, as a graph takes no generator).
 
         Returns:
             A :class:`PolicyOutput`; ``log_prob`` is that of the returned action.
@@ -120,9 +123,10 @@ class TanhGaussianPolicy(nn.Module):
             pre_tanh = mean
             gauss = -log_std - _HALF_LOG_2PI
         else:
-            noise = torch.randn(
-                mean.shape, generator=generator, device=mean.device, dtype=mean.dtype
-            )
+            if noise is None:
+                noise = torch.randn(
+                    mean.shape, generator=generator, device=mean.device, dtype=mean.dtype
+                )
             pre_tanh = mean + torch.exp(log_std) * noise
             # (u - mu) / sigma is the noise itself: same value and same gradients as
             # tanh_gaussian_log_prob, with fewer operations in the update's inner loop.

@@ -371,6 +371,7 @@ def agent_config(cfg: DictConfig) -> AgentConfig:
         init_alpha=float(a.init_alpha),
         target_entropy=None if a.target_entropy is None else float(a.target_entropy),
         matmul_dtype=str(a.matmul_dtype),
+        compile=bool(a.compile),
         seed=int(cfg.seed),
     )
 

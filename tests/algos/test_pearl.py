@@ -190,6 +190,49 @@ def test_bfloat16_matmuls_track_the_float32_update(variant: str) -> None:
             assert torch.linalg.norm(step16 - step32) < 0.3 * torch.linalg.norm(step32), name
 
 
+def _inductor_missing() -> str | None:
+    """Why ``torch.compile`` (inductor, CPU) cannot run here, or ``None`` when it can."""
+    try:
+        torch.compile(lambda x: x.sin() + 1, dynamic=False, fullgraph=True)(torch.ones(4))
+    except Exception as err:  # no C++ compiler, unsupported platform, ...
+        return f"inductor cannot compile on this machine: {type(err).__name__}: {err}"[:300]
+    return None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "kw", [{}, {"latent_dim": 0, "sac_variant": "twin_target_auto_alpha"}], ids=["pearl", "sac"]
+)
+def test_compiled_update_matches_eager_and_resumes_exactly(kw: dict, tmp_path) -> None:
+    # algo.compile: the same losses and parameters as eager up to float rounding, from the same
+    # seed and batches (the noise is drawn outside the graph from the same generator); the
+    # checkpoint has the eager agent's keys and a compiled agent resumed from it continues
+    # exactly as the one that wrote it.
+    reason = _inductor_missing()
+    if reason:
+        pytest.skip(reason)
+    buf = _buffer()
+    eager, comp = _agent(seed=3, **kw), _agent(seed=3, compile=True, **kw)
+    for m_e, m_c in zip(_steps(eager, buf, 3, seed=1), _steps(comp, buf, 3, seed=1)):
+        assert m_e.keys() == m_c.keys()
+        for key in m_e:
+            assert m_c[key] == pytest.approx(m_e[key], rel=1e-5, abs=1e-5), key
+    p_e, p_c = _params(eager), _params(comp)
+    assert p_e.keys() == p_c.keys()
+    for name in p_e:
+        torch.testing.assert_close(p_c[name], p_e[name], rtol=1e-5, atol=1e-5, msg=name)
+    assert comp.state_dict()["nets"].keys() == eager.state_dict()["nets"].keys()
+    torch.save(comp.state_dict(), tmp_path / "agent.pt")
+    resumed = _agent(seed=99, compile=True, **kw)
+    resumed.load_state_dict(torch.load(tmp_path / "agent.pt", weights_only=True))
+    eager_resumed = _agent(seed=99, **kw)  # a compiled run's checkpoint loads into eager too
+    eager_resumed.load_state_dict(torch.load(tmp_path / "agent.pt", weights_only=True))
+    after = _steps(comp, buf, 2, seed=9)
+    assert _steps(resumed, buf, 2, seed=9) == after
+    for m_e, m_c in zip(_steps(eager_resumed, buf, 2, seed=9), after):
+        assert m_c == pytest.approx(m_e, rel=1e-5, abs=1e-5)
+
+
 def test_bad_input() -> None:
     buf = _buffer()
     rng = np.random.default_rng(0)
@@ -198,6 +241,8 @@ def test_bad_input() -> None:
     ctx = buf.sample_context(range(T), 4, rng)
     with pytest.raises(ValueError, match="matmul_dtype"):
         _agent(matmul_dtype="float16")
+    with pytest.raises(TypeError, match="compile must be a bool"):
+        _agent(compile="yes")
     with pytest.raises(ValueError, match="context of shape"):
         agent.update(batch, None)
     with pytest.raises(ValueError, match="for a batch of 3 tasks"):
