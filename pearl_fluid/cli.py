@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from pearl_fluid.config import Config, config_dir, validate
@@ -49,7 +48,8 @@ def _guarded(fn: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any]:
     def wrapper(cfg: DictConfig) -> Any:
         try:
             return fn(cfg)
-        except (ValueError, TypeError, FileNotFoundError, KeyError) as err:
+        except (ValueError, TypeError, KeyError, OSError) as err:
+            # OSError: a file that cannot be read or written (missing, read-only, full disk)
             _fail(err)
 
     return wrapper
@@ -95,7 +95,10 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
             f"train.resume={run_dir}: no config.yaml there, so it is not a pearl-fluid run "
             "directory (or the run never started)"
         )
-    base = OmegaConf.merge(OmegaConf.structured(Config), yaml.safe_load(saved.read_text()))
+    from pearl_fluid.train.checkpoint import parse_saved_config
+
+    saved_cfg = parse_saved_config(saved.read_text(), saved)
+    base = OmegaConf.merge(OmegaConf.structured(Config), saved_cfg)
     for ov in overrides:
         key = ov.split("=", 1)[0].lstrip("+~")
         if key.startswith("hydra") or key == "train.resume":

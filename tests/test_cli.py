@@ -149,3 +149,31 @@ def test_play_entry_point_under_a_virtual_display(tmp_path: Path) -> None:
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (tmp_path / "episode.npz").is_file()
+
+
+def test_file_errors_end_in_one_paragraph_not_a_traceback(capsys, monkeypatch) -> None:
+    from pearl_fluid.cli import _guarded
+
+    monkeypatch.delenv("PEARL_FLUID_DEBUG", raising=False)
+
+    def read_only(cfg):
+        raise PermissionError(13, "Permission denied", "/ro/run/config.yaml")
+
+    with pytest.raises(SystemExit) as exit_info:
+        _guarded(read_only)(None)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Permission denied" in err and "/ro/run/config.yaml" in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(("text", "match"), [("", "empty"), ("seed: [0\n", "not valid YAML")])
+def test_resume_of_a_broken_config_yaml_names_the_file(tmp_path: Path, text: str, match: str):
+    from pearl_fluid.cli import resume_config
+    from pearl_fluid.config import compose
+
+    (tmp_path / "config.yaml").write_text(text)
+    cfg = compose([f"train.resume={tmp_path}"])
+    with pytest.raises(ValueError, match=match) as info:
+        resume_config(cfg, [])
+    assert str(tmp_path / "config.yaml") in str(info.value)

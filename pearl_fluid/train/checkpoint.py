@@ -13,6 +13,7 @@ killed with SIGKILL leaves either the previous checkpoint or the new one, never 
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import pickle
@@ -25,11 +26,17 @@ from typing import Any
 
 import numpy as np
 import torch
+import yaml
 
 FORMAT = "pearl-fluid-checkpoint"
 VERSION = 1
 LAST = "last.pt"  # full state for resume (networks, optimisers, buffers, RNG, counters)
 AGENT = "agent.pt"  # networks + observation adapter + config only (for test / render)
+# What the trainer's checkpoints of each kind hold (``TrainingRun.payload``).
+REQUIRED = {
+    "agent": ("config", "state", "agent", "adapter"),
+    "full": ("config", "state", "agent", "adapter", "rl_buffer", "enc_buffer", "rng"),
+}
 
 
 class CheckpointError(ValueError):
@@ -90,6 +97,13 @@ def save_checkpoint(path: str | Path, payload: Mapping[str, Any]) -> Path:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except (OSError, RuntimeError) as err:  # torch's writer reports a full disk as RuntimeError
+        Path(tmp).unlink(missing_ok=True)
+        raise OSError(
+            getattr(err, "errno", None) or errno.EIO,
+            f"cannot write checkpoint {path} ({err}); is the disk full or the directory "
+            f"read-only? The previous {path.name} is untouched",
+        ) from err
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -153,9 +167,36 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
             f"{file} has checkpoint version {data['version']}, newer than this library's "
             f"{VERSION}; upgrade pearl-fluid"
         )
+    kind = data.get("kind")
+    missing = [k for k in REQUIRED.get(kind, ()) if k not in data]
+    if missing:
+        raise CheckpointError(
+            f"{file} lacks {', '.join(repr(k) for k in missing)} (kind={kind!r}): it is damaged "
+            "or was not written by pearl-fluid's trainer"
+        )
     out = _decode(data)
     out["path"] = str(file)
     return out
+
+
+def parse_saved_config(text: Any, source: str | Path) -> dict[str, Any]:
+    """A run's saved config (``config.yaml``, or a checkpoint's embedded copy) as a dict.
+
+    Raises:
+        CheckpointError: naming ``source``, when the text is not YAML, is empty, or is not
+            a mapping of settings.
+    """
+    try:
+        data = yaml.safe_load(text) if isinstance(text, str) else None
+    except yaml.YAMLError as err:
+        detail = " ".join(str(err).split())
+        raise CheckpointError(f"the saved config of {source} is not valid YAML: {detail}") from None
+    if not isinstance(data, dict) or not data:
+        raise CheckpointError(
+            f"the saved config of {source} is empty or not a mapping of settings "
+            f"(got {type(data).__name__}); restore it from the run's checkpoint or start anew"
+        )
+    return data
 
 
 def rng_state(generator: np.random.Generator) -> dict[str, Any]:

@@ -11,13 +11,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from pearl_fluid.config import validate
 from pearl_fluid.envs.video import write_video
 from pearl_fluid.tasks import TaskFamily
 from pearl_fluid.train import checkpoint as ckpt_io
+from pearl_fluid.train.checkpoint import parse_saved_config
 from pearl_fluid.train.evaluation import (
     evaluate_adaptation,
     horizon_of,
@@ -65,7 +65,7 @@ def check_eval_overrides(overrides: list[str], command: str) -> None:
         )
 
 
-def _run_config(saved_yaml: str, cfg: DictConfig) -> DictConfig:
+def _run_config(saved_yaml: str, cfg: DictConfig, source: str = "the checkpoint") -> DictConfig:
     """The checkpoint's config with the current ``meta_test``/``render``/``logger``/``seed``
     and simulator runtime (``sim.arch``, ``sim.cpu_max_num_threads``, ``sim.debug``).
 
@@ -74,7 +74,7 @@ def _run_config(saved_yaml: str, cfg: DictConfig) -> DictConfig:
     """
     from pearl_fluid.config import Config
 
-    base = OmegaConf.merge(OmegaConf.structured(Config), yaml.safe_load(saved_yaml))
+    base = OmegaConf.merge(OmegaConf.structured(Config), parse_saved_config(saved_yaml, source))
     for key in EVAL_KEYS:
         base[key] = cfg[key]
     for key in SIM_RUNTIME_KEYS:
@@ -107,7 +107,7 @@ def load_for_eval(
         raise ValueError("a checkpoint is needed: pass checkpoint=<run dir or .pt file>")
     file = ckpt_io.resolve_checkpoint(source, ckpt_io.AGENT)
     state = ckpt_io.load_checkpoint(file, map_location=cfg.device)
-    run_cfg = _run_config(state["config"], cfg)
+    run_cfg = _run_config(state["config"], cfg, state["path"])
     init_runtime(run_cfg, taichi=None if init_taichi else False)
     return state, run_cfg, make_family(run_cfg)
 

@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from pearl_fluid.config import Config, to_yaml, validate
@@ -94,7 +93,7 @@ def check_resume(state: dict[str, Any], cfg: DictConfig) -> None:
     Raises:
         CheckpointError: listing every differing key.
     """
-    saved = ckpt_io.flatten(yaml.safe_load(state["config"]))
+    saved = ckpt_io.flatten(ckpt_io.parse_saved_config(state["config"], state["path"]))
     current = ckpt_io.flatten(OmegaConf.to_container(cfg, resolve=True))
     # Settings added to the schema after the run was written resume at their default (the
     # behaviour the run was trained with).

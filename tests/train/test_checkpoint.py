@@ -105,3 +105,55 @@ def test_config_differences_lists_changed_keys_only() -> None:
     current = {"a": 2, "train": {"lr": 0.1, "resume": "/r"}, "logger": {"mode": "y"}}
     diff = ck.config_differences(saved, current, ignore=("train.resume", "logger."))
     assert diff == ["a: saved=1 current=2"]
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [("a: [1, 2\n", "not valid YAML"), ("", "empty"), ("- 1\n- 2\n", "not a mapping")],
+)
+def test_a_broken_saved_config_is_named(text: str, match: str) -> None:
+    with pytest.raises(ck.CheckpointError, match=rf"runs/x/config\.yaml.*{match}|{match}"):
+        ck.parse_saved_config(text, "runs/x/config.yaml")
+    assert ck.parse_saved_config("seed: 3\n", "x") == {"seed": 3}
+
+
+def test_a_checkpoint_without_its_agent_is_refused_by_name(tmp_path: Path) -> None:
+    path = ck.save_checkpoint(tmp_path / "last.pt", {"kind": "full", "config": "seed: 0\n"})
+    with pytest.raises(ck.CheckpointError, match=r"lacks 'state', 'agent', 'adapter'"):
+        ck.load_checkpoint(path)
+
+
+def test_a_failed_checkpoint_write_names_the_file_and_keeps_the_last(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = ck.save_checkpoint(tmp_path / "last.pt", {"x": torch.ones(2)})
+    before = path.read_bytes()
+
+    def full_disk(*args, **kwargs):
+        raise RuntimeError("PytorchStreamWriter failed writing file data/0: file write failed")
+
+    monkeypatch.setattr(torch, "save", full_disk)
+    with pytest.raises(OSError, match=r"cannot write checkpoint .*last\.pt.*disk full"):
+        ck.save_checkpoint(path, {"x": torch.zeros(2)})
+    assert path.read_bytes() == before
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_a_failed_text_write_names_the_file_and_leaves_no_temporary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    from pearl_fluid.train import logging as run_logging
+
+    target = tmp_path / "metrics.csv"
+    target.write_text("old\n")
+
+    def no_space(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(run_logging.os, "replace", no_space)
+    with pytest.raises(OSError, match=r"cannot write .*metrics\.csv: No space left on device"):
+        run_logging._atomic_write_text(target, "new\n")
+    assert target.read_text() == "old\n"
+    assert not list(tmp_path.glob("*.tmp"))
