@@ -1,33 +1,28 @@
 # @package _global_
 # BallLift study (experiments/ball_lift/README.md), CPU preset: one meta-training run of
-# PEARL, `sac` or `sac_oracle` within 90 minutes on the project's 2-core CPU machine.
+# PEARL, `sac` or `sac_oracle` per CPU core.
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=pearl seed=0,1,2
 #   pearl-fluid-train -m experiment=ball_lift_cpu algo=sac,sac_oracle seed=0,1
-# Budget: 16 training simulators, 250-step episodes (10 s simulated, the horizon of the
-# reference-controller table in docs/results_history.md), 4 tasks refreshed per iteration with
-# 250 prior-z + 250 posterior-z steps each (one batched solver of 4 envs), 2000 gradient steps
-# per iteration (one per env step), 60 iterations: 124k training env steps and 120k updates,
-# 62 - 81 min per run on the 2-core machine with two runs side by side
-# (docs/results_history.md, "Budget").
-# KL weight 1.0 and one gradient step per collected env step are the values the study chose
-# (docs/results_history.md, "The 25-iteration preset"); compare.py names runs made with other
-# values by them. `train.num_iterations=25` gives the 25-iteration preset (resume is exact, so
-# a 60-iteration run passes through the same state at iteration 25). How the values were
-# reached is in CHANGELOG.md.
+# Budget: 16 training simulators, 250-step episodes (10 s simulated), 4 tasks refreshed per
+# iteration with 250 prior-z + 250 posterior-z steps each (one batched solver of 4 envs),
+# 2000 gradient steps per iteration (one per collected env step), 60 iterations: 124k
+# training env steps and 120k updates. The updates take most of an iteration's time; the
+# time of each phase is in metrics.csv (time/collect_s, time/train_s). Resume is exact, so
+# `train.resume=<run> train.num_iterations=<more>` extends a run.
+# KL weight 1.0: rewards of up to 11 per step give a critic loss of ~200, against which
+# oyster's 0.1 hardly weighs (docs/results_history.md, "Why PEARL did not learn").
 defaults:
   - override /task: ball_lift
   - override /algo: pearl
 
 sim:
-  cpu_max_num_threads: 1  # as timed; the shared 2-core machine gains little from 2 threads
+  cpu_max_num_threads: 1  # one core per run; one thread also fuses each run's substeps
 task:
   num_train_tasks: 16
   num_test_tasks: 8
   max_episode_steps: 250  # 10 s simulated at 0.04 s per control step
 algo:
   hidden_sizes: [128, 128]
-  # Rewards of up to 11 per step give a critic loss of ~200: against it oyster's 0.1 hardly
-  # weighs (docs/results_history.md, "Why PEARL did not learn").
   kl_lambda: 1.0
 encoder:
   latent_dim: 5
@@ -41,7 +36,7 @@ logger:
   mode: offline
   video: true
 train:
-  num_iterations: 60  # the 90-minute budget; at 25 every curve was still rising
+  num_iterations: 60
   num_initial_steps: 250  # one prior-z episode per training simulator
   num_tasks_sample: 4
   num_steps_prior: 250
