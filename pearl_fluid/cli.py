@@ -17,6 +17,7 @@ and exit code 2, before anything is written. ``PEARL_FLUID_DEBUG=1`` shows the t
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import sys
@@ -47,12 +48,46 @@ def _guarded(fn: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any]:
     @functools.wraps(fn)
     def wrapper(cfg: DictConfig) -> Any:
         try:
-            return fn(cfg)
+            out = fn(cfg)
         except (ValueError, TypeError, KeyError, OSError) as err:
             # OSError: a file that cannot be read or written (missing, read-only, full disk)
+            _remove_hydra_stub(keep=None)
             _fail(err)
+        else:
+            target = cfg.get("run_dir") or cfg.train.get("resume")
+            if target:  # the outputs went there: Hydra's own dir holds only its record
+                _remove_hydra_stub(keep=Path(target))
+            return out
 
     return wrapper
+
+
+def _remove_hydra_stub(keep: Path | None) -> None:
+    """Delete Hydra's run directory when it holds nothing but Hydra's own record.
+
+    Hydra makes ``outputs/<date>/<time>/.hydra`` (and a job log) before the command runs; a
+    command that failed, or wrote its outputs to ``run_dir=`` / ``train.resume=``, would leave
+    that stub behind. Only a single run's directory is touched (never a sweep's), and only if
+    everything in it is ``.hydra`` or a ``*.log`` file.
+    """
+    import shutil
+
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    try:
+        hc = HydraConfig.get()
+    except ValueError:  # not inside a Hydra app
+        return
+    if hc.mode != RunMode.RUN:
+        return
+    out = Path(hc.runtime.output_dir)
+    if not out.is_dir() or (keep is not None and out.resolve() == keep.expanduser().resolve()):
+        return
+    if all(p.name == ".hydra" or p.suffix == ".log" for p in out.iterdir()):
+        shutil.rmtree(out, ignore_errors=True)
+        with contextlib.suppress(OSError):  # the date folder of outputs/<date>/<time>, if empty
+            out.parent.rmdir()
 
 
 def _hydra_main(fn: Callable[[DictConfig], Any], config_name: str = "config") -> Callable[[], Any]:

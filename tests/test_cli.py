@@ -177,3 +177,16 @@ def test_resume_of_a_broken_config_yaml_names_the_file(tmp_path: Path, text: str
     with pytest.raises(ValueError, match=match) as info:
         resume_config(cfg, [])
     assert str(tmp_path / "config.yaml") in str(info.value)
+
+
+def test_no_stray_hydra_stub_after_a_refused_command_or_with_run_dir(tmp_path: Path) -> None:
+    """Hydra makes outputs/<date>/<time>/.hydra first; a command that fails validation, or
+    writes to run_dir=, leaves no such stub behind."""
+    proc = _run("train_main", "debug=default", "train.num_iterations=-1", cwd=tmp_path)
+    assert proc.returncode == 2 and "num_iterations" in proc.stderr
+    run = tmp_path / "elsewhere"
+    proc = _run("train_main", "debug=default", "logger.video=false", f"run_dir={run}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (run / "summary.json").is_file()
+    leftovers = list((tmp_path / "outputs").rglob("*")) if (tmp_path / "outputs").exists() else []
+    assert not leftovers, leftovers
