@@ -3,8 +3,10 @@
 Storage is one array per field with a leading task axis, allocated once at construction:
 ``obs`` and ``next_obs`` (num_tasks, capacity, D) in ``obs_dtype`` (float32 by default,
 float16 halves the footprint of image-like observations), ``actions`` (num_tasks, capacity, A)
-float32, ``rewards`` (num_tasks, capacity) float32, ``terminals`` (num_tasks, capacity) bool.
-The footprint is logged at construction and available as :attr:`MultiTaskReplayBuffer.nbytes`.
+float32, ``rewards`` (num_tasks, capacity) float32, ``terminals`` (num_tasks, capacity) bool and
+``episode_ends`` (num_tasks, capacity) bool (the last transition of an episode: terminated,
+truncated by the time limit or cut by the collection budget). The footprint is logged at
+construction and available as :attr:`MultiTaskReplayBuffer.nbytes`.
 
 Ring semantics are exact: task ``t`` writes at ``ptr[t]`` and wraps around; once full, each new
 transition overwrites the oldest one. An ``add`` of more rows than the capacity keeps the last
@@ -14,7 +16,18 @@ PEARL keeps two of these: the RL buffer (all data of a task, sampled for the SAC
 the encoder buffer (cleared with :meth:`clear` before each new collection, so the context
 holds data of the current policy). Sampling follows oyster: uniform with replacement over
 a task's stored transitions, both for RL batches and for context (``recent=True`` instead
-takes the last ``n`` transitions in order of arrival).
+takes the last ``n`` transitions in order of arrival). Context rows are always one-step
+transitions.
+
+n-step batches (``sample(..., n_step=n, discount=gamma)``, ``algo.n_step``) walk forward in the
+task's ring from each sampled row ``t`` and return, per row,
+
+    R = sum_{k<m} gamma^k r_{t+k},  s' = s'_{t+m-1},  d = d_{t+m-1},  discount = gamma^m,
+
+where ``m <= n`` stops early at the first episode end (a terminal stops the sum and, through
+``d``, the bootstrap; a truncation only the sum) and at the newest stored row (the ring's write
+position, which the walk never crosses into older data). With ``n = 1`` this is the stored
+transition itself; ``sample`` then returns exactly what it always did.
 """
 
 from __future__ import annotations
@@ -28,7 +41,8 @@ import torch
 
 logger = logging.getLogger(__name__)
 
-_FIELDS = ("obs", "actions", "rewards", "next_obs", "terminals")
+_FIELDS = ("obs", "actions", "rewards", "next_obs", "terminals", "episode_ends")
+MAX_N_STEP = 100  # the largest n of an n-step batch (algo.n_step)
 
 
 class TransitionBatch(NamedTuple):
@@ -47,6 +61,28 @@ class TransitionBatch(NamedTuple):
     rewards: torch.Tensor
     next_obs: torch.Tensor
     terminals: torch.Tensor
+
+
+class NStepBatch(NamedTuple):
+    """A batch of n-step transitions from T tasks, B per task (float32 tensors): row ``t`` sums
+    the ``m <= n`` rewards from ``t`` and bootstraps from the state ``m`` steps ahead (module
+    docstring).
+
+    Attributes:
+        obs: observations ``s_t``, shape (T, B, D).
+        actions: actions ``a_t``, shape (T, B, A).
+        rewards: ``sum_{k<m} gamma^k r_{t+k}`` (unscaled), shape (T, B, 1).
+        next_obs: ``s'_{t+m-1}``, the state to bootstrap from, shape (T, B, D).
+        terminals: 1.0 where ``t+m-1`` terminated (no bootstrap), shape (T, B, 1).
+        discounts: the bootstrap discount ``gamma^m``, shape (T, B, 1).
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    next_obs: torch.Tensor
+    terminals: torch.Tensor
+    discounts: torch.Tensor
 
 
 def _positive_int(value: int, name: str) -> int:
@@ -89,6 +125,7 @@ class MultiTaskReplayBuffer:
         self.actions = np.zeros((t, c, self.action_dim), dtype=np.float32)
         self.rewards = np.zeros((t, c), dtype=np.float32)
         self.terminals = np.zeros((t, c), dtype=bool)
+        self.episode_ends = np.zeros((t, c), dtype=bool)
         self._size = np.zeros(t, dtype=np.int64)  # stored transitions per task
         self._ptr = np.zeros(t, dtype=np.int64)  # next write position per task
         logger.info(
@@ -151,6 +188,7 @@ class MultiTaskReplayBuffer:
         rewards: np.ndarray,
         next_obs: np.ndarray,
         terminals: np.ndarray,
+        episode_ends: np.ndarray | None = None,
     ) -> None:
         """Append N transitions of one task.
 
@@ -161,6 +199,10 @@ class MultiTaskReplayBuffer:
             rewards: shape (N,) (or (N, 1)).
             next_obs: shape (N, D).
             terminals: shape (N,) (or (N, 1)), true where the episode terminated.
+            episode_ends: shape (N,) (or (N, 1)), true at the last transition of an episode
+                (terminated or truncated); a terminal always ends its episode. ``None``: the
+                N rows are one episode (or the end of one), i.e. only the last row ends it,
+                which is how the trainer stores a trajectory per call.
         """
         t = self._check_task(task)
         obs = np.asarray(obs)
@@ -171,15 +213,20 @@ class MultiTaskReplayBuffer:
             "rewards": (n,),
             "next_obs": (n, self.obs_dim),
             "terminals": (n,),
+            "episode_ends": (n,),
         }
+        if episode_ends is None:
+            episode_ends = np.zeros(max(n, 0), dtype=bool)
+            episode_ends[-1:] = True
         given = {
             "obs": obs,
             "actions": np.asarray(actions),
             "rewards": np.asarray(rewards),
             "next_obs": np.asarray(next_obs),
             "terminals": np.asarray(terminals),
+            "episode_ends": np.asarray(episode_ends),
         }
-        for key in ("rewards", "terminals"):
+        for key in ("rewards", "terminals", "episode_ends"):
             if given[key].ndim == 2 and given[key].shape[1] == 1:
                 given[key] = given[key][:, 0]
         for key, shape in expected.items():
@@ -203,6 +250,7 @@ class MultiTaskReplayBuffer:
         self.rewards[t, pos] = given["rewards"]
         self.next_obs[t, pos] = given["next_obs"]
         self.terminals[t, pos] = given["terminals"].astype(bool)
+        self.episode_ends[t, pos] = given["episode_ends"].astype(bool) | self.terminals[t, pos]
         self._ptr[t] = (self._ptr[t] + n) % self.capacity
         self._size[t] = min(self._size[t] + n, self.capacity)
 
@@ -252,34 +300,86 @@ class MultiTaskReplayBuffer:
         batch_size: int,
         generator: np.random.Generator,
         device: str | torch.device = "cpu",
-    ) -> TransitionBatch:
+        n_step: int = 1,
+        discount: float | None = None,
+    ) -> TransitionBatch | NStepBatch:
         """Sample ``batch_size`` transitions from each listed task.
 
         Args:
             task_ids: T task ids (repeats allowed).
             batch_size: ``B``.
-            generator: NumPy generator (the only randomness used).
+            generator: NumPy generator (the only randomness used; the same draws for every
+                ``n_step``).
             device: torch device of the returned tensors.
+            n_step: ``n`` of n-step returns (module docstring); 1 = one-step transitions.
+            discount: ``gamma`` of the n-step sum (required when ``n_step > 1``).
 
         Returns:
-            A :class:`TransitionBatch` of float32 tensors shaped (T, B, ...).
+            A :class:`TransitionBatch` (``n_step = 1``) or :class:`NStepBatch` of float32
+            tensors shaped (T, B, ...).
         """
         ids = self._check_task_ids(task_ids)
         b = _positive_int(batch_size, "batch_size")
-        rows = self._flat_rows(ids, self._indices(ids, b, generator, recent=False))
+        n_step = _positive_int(n_step, "n_step")
+        if n_step > MAX_N_STEP:
+            raise ValueError(f"n_step must be <= {MAX_N_STEP}, got {n_step}")
+        if n_step > 1 and (discount is None or not 0.0 <= discount <= 1.0):
+            raise ValueError(f"n_step={n_step} needs a discount in [0, 1], got {discount!r}")
+        idx = self._indices(ids, b, generator, recent=False)
+        rows = self._flat_rows(ids, idx)
         t = ids.size
 
-        def _t(name: str, *shape: int) -> torch.Tensor:
-            x = self._take(name, rows).astype(np.float32, copy=False).reshape(t, b, *shape)
+        def _t(x: np.ndarray, *shape: int) -> torch.Tensor:
+            x = x.astype(np.float32, copy=False).reshape(t, b, *shape)
             return torch.from_numpy(x).to(device)
 
-        return TransitionBatch(
-            obs=_t("obs", self.obs_dim),
-            actions=_t("actions", self.action_dim),
-            rewards=_t("rewards", 1),
-            next_obs=_t("next_obs", self.obs_dim),
-            terminals=_t("terminals", 1),
+        if n_step == 1:
+            return TransitionBatch(
+                obs=_t(self._take("obs", rows), self.obs_dim),
+                actions=_t(self._take("actions", rows), self.action_dim),
+                rewards=_t(self._take("rewards", rows), 1),
+                next_obs=_t(self._take("next_obs", rows), self.obs_dim),
+                terminals=_t(self._take("terminals", rows), 1),
+            )
+        returns, last, steps = self._n_step(ids, idx, n_step, float(discount))
+        return NStepBatch(
+            obs=_t(self._take("obs", rows), self.obs_dim),
+            actions=_t(self._take("actions", rows), self.action_dim),
+            rewards=_t(returns, 1),
+            next_obs=_t(self._take("next_obs", last), self.obs_dim),
+            terminals=_t(self._take("terminals", last), 1),
+            discounts=_t(float(discount) ** steps.astype(np.float64), 1),
         )
+
+    def _n_step(
+        self, ids: np.ndarray, idx: np.ndarray, n_step: int, discount: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The n-step walk from the rows ``idx`` (T, B) of the tasks ``ids`` (module docstring).
+
+        Returns:
+            (discounted reward sums (T * B,) float64, flat rows of the last transition summed
+            (T * B,), steps summed ``m`` (T * B,) in 1 .. n_step).
+        """
+        cap = self.capacity
+        base = (ids * cap)[:, None]
+        newest = ((self._ptr[ids] - 1) % cap)[:, None]  # never walk past it into older data
+        flat_r = self.rewards.reshape(-1)
+        flat_end = self.episode_ends.reshape(-1)
+        returns = np.zeros(idx.shape, dtype=np.float64)
+        last = idx.copy()
+        steps = np.zeros(idx.shape, dtype=np.int64)
+        alive = np.ones(idx.shape, dtype=bool)
+        for k in range(n_step):
+            pos = (idx + k) % cap
+            flat = (pos + base).ravel()
+            r = flat_r[flat].reshape(idx.shape).astype(np.float64)
+            returns += np.where(alive, discount**k * r, 0.0)
+            last = np.where(alive, pos, last)
+            steps += alive
+            alive &= ~(flat_end[flat].reshape(idx.shape) | (pos == newest))
+            if not alive.any():
+                break
+        return returns.ravel(), (last + base).ravel(), steps.ravel()
 
     def sample_context(
         self,
@@ -336,10 +436,16 @@ class MultiTaskReplayBuffer:
     def load_state_dict(self, state: dict[str, np.ndarray | int]) -> None:
         """Restore from :meth:`state_dict`.
 
+        A state written before ``episode_ends`` was stored gets it inferred: a row ends its
+        episode where it terminated, where its ``next_obs`` is not the next row's ``obs`` (the
+        trainer's trajectories chain them exactly) and at the newest row.
+
         Raises:
             ValueError: if the state comes from a buffer of a different shape.
         """
-        missing = [k for k in (*_FIELDS, "size", "ptr") if k not in state]
+        infer_ends = "episode_ends" not in state
+        fields = [f for f in _FIELDS if not (infer_ends and f == "episode_ends")]
+        missing = [k for k in (*fields, "size", "ptr") if k not in state]
         if missing:
             raise ValueError(f"buffer state is missing {missing}")
         for key, mine in (
@@ -350,7 +456,7 @@ class MultiTaskReplayBuffer:
         ):
             if key in state and int(state[key]) != mine:
                 raise ValueError(f"buffer state has {key}={int(state[key])}, this buffer {mine}")
-        for f in _FIELDS:
+        for f in fields:
             arr = np.asarray(state[f])
             if arr.shape != getattr(self, f).shape:
                 raise ValueError(
@@ -363,7 +469,18 @@ class MultiTaskReplayBuffer:
             raise ValueError(f"buffer state size/ptr must have shape ({self.num_tasks},)")
         if np.any((size < 0) | (size > self.capacity) | (ptr < 0) | (ptr >= self.capacity)):
             raise ValueError(f"buffer state size/ptr out of range 0 .. {self.capacity}")
-        for f in _FIELDS:
+        for f in fields:
             getattr(self, f)[...] = np.asarray(state[f])
         self._size[:] = size
         self._ptr[:] = ptr
+        if infer_ends:
+            self._infer_episode_ends()
+
+    def _infer_episode_ends(self) -> None:
+        """``episode_ends`` from terminals, obs continuity and the write position."""
+        for t in range(self.num_tasks):  # one task at a time: a copy of one task's obs
+            following = np.roll(self.obs[t], -1, axis=0)  # row i + 1 (mod capacity)
+            jump = np.any(self.next_obs[t] != following, axis=1)
+            self.episode_ends[t] = self.terminals[t] | jump
+            if self._size[t]:
+                self.episode_ends[t, (self._ptr[t] - 1) % self.capacity] = True

@@ -152,7 +152,8 @@ def test_state_dict_round_trip() -> None:
 def test_nbytes_dtypes_and_log(caplog: pytest.LogCaptureFixture) -> None:
     with caplog.at_level(logging.INFO, logger="pearl_fluid.data.buffer"):
         buf = MultiTaskReplayBuffer(4, 10, 2, capacity_per_task=100, obs_dtype=np.float16)
-    expected = 4 * 100 * (2 * 10 * 2 + 2 * 4 + 4 + 1)  # f16 obs x2, f32 actions, f32 r, bool d
+    # f16 obs x2, f32 actions, f32 r, bool d, bool episode end
+    expected = 4 * 100 * (2 * 10 * 2 + 2 * 4 + 4 + 1 + 1)
     assert buf.nbytes == expected
     assert "MiB" in caplog.text
     buf.add(0, *_rows(0, 3, d=10))
