@@ -1,7 +1,8 @@
 """Critics: twin Q networks ``Q_k(s, a, z)`` with stacked weights, and a V network ``V(s, z)``.
 
 The latent task variable ``z`` (PEARL) is simply concatenated to the input; with
-``latent_dim = 0`` the critics are those of plain SAC.
+``latent_dim = 0`` the critics are those of plain SAC. ``layer_norm=True`` puts a LayerNorm
+after each hidden linear layer, before the ReLU (``algo.critic_layer_norm``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ class TwinQNetwork(nn.Module):
         latent_dim: ``L`` (0 for no latent input).
         hidden_sizes: widths of each member's hidden layers.
         num_members: number of Q networks (2 = clipped double Q).
+        layer_norm: LayerNorm after each hidden linear layer of every member.
     """
 
     def __init__(
@@ -43,13 +45,18 @@ class TwinQNetwork(nn.Module):
         latent_dim: int,
         hidden_sizes: Sequence[int],
         num_members: int = 2,
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
         self.obs_dim = check_dim(obs_dim, "obs_dim")
         self.action_dim = check_dim(action_dim, "action_dim")
         self.latent_dim = check_dim(latent_dim, "latent_dim", minimum=0)
         self.net = EnsembleMLP(
-            num_members, self.obs_dim + self.action_dim + self.latent_dim, 1, hidden_sizes
+            num_members,
+            self.obs_dim + self.action_dim + self.latent_dim,
+            1,
+            hidden_sizes,
+            layer_norm=layer_norm,
         )
 
     @property
@@ -114,13 +121,20 @@ class VNetwork(nn.Module):
         obs_dim: ``D``.
         latent_dim: ``L`` (0 for no latent input).
         hidden_sizes: hidden layer widths.
+        layer_norm: LayerNorm after each hidden linear layer.
     """
 
-    def __init__(self, obs_dim: int, latent_dim: int, hidden_sizes: Sequence[int]) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        latent_dim: int,
+        hidden_sizes: Sequence[int],
+        layer_norm: bool = False,
+    ) -> None:
         super().__init__()
         self.obs_dim = check_dim(obs_dim, "obs_dim")
         self.latent_dim = check_dim(latent_dim, "latent_dim", minimum=0)
-        self.net = MLP(self.obs_dim + self.latent_dim, 1, hidden_sizes)
+        self.net = MLP(self.obs_dim + self.latent_dim, 1, hidden_sizes, layer_norm=layer_norm)
 
     def forward(self, obs: torch.Tensor, z: torch.Tensor | None = None) -> torch.Tensor:
         """Values.

@@ -12,6 +12,10 @@ the network's weights.
 :meth:`EnsembleMLP.min_detached` is that detached evaluation followed by the minimum over the
 members (SAC's ``min_k Q_k(s, a~)`` in the policy loss); autograd's ``amin`` sends each row's
 gradient to the member attaining the minimum (ties share it equally).
+
+Both networks optionally put a LayerNorm (with learned gain and bias) after each hidden linear
+layer, before the ReLU (``layer_norm=True``; ``algo.critic_layer_norm`` for the critics).
+Without it they hold exactly the parameters and compute exactly the values they always did.
 """
 
 from __future__ import annotations
@@ -73,9 +77,15 @@ def _member_layers(
 
 
 def _ensemble_forward(
-    x: torch.Tensor | Sequence[torch.Tensor], ws: Sequence[torch.Tensor], bs: Sequence[torch.Tensor]
+    x: torch.Tensor | Sequence[torch.Tensor],
+    ws: Sequence[torch.Tensor],
+    bs: Sequence[torch.Tensor],
+    norms: Sequence[tuple[torch.Tensor, torch.Tensor]] = (),
 ) -> torch.Tensor:
     """All members on the shared input (N, in): (K, N, out).
+
+    ``norms`` holds, per hidden layer, the LayerNorm gains and biases (K, out_l) applied to
+    that layer's pre-activation (empty: no LayerNorm).
 
     ``x`` is the input, or the input as column blocks ``(x_1, ..., x_m)`` that together make it
     (``in = sum_i in_i``): the first layer is then ``sum_i x_i W_{1,i}`` over the matching row
@@ -86,14 +96,16 @@ def _ensemble_forward(
     CPU these are faster than the batched ``baddbmm`` over the members, whose degenerate
     width-1 products (the output layer's forward, its weight gradient and its input gradient,
     an outer product) take MKL's slow paths. ``addmv``'s input gradient is an element-wise
-    outer product. In-place ReLU is safe: a product's backward keeps its inputs, not its output.
+    outer product. In-place ReLU is safe: a product's backward keeps its inputs, not its output
+    (and LayerNorm's keeps its input and statistics).
     """
     blocks = (x,) if isinstance(x, torch.Tensor) else tuple(x)
     if len(blocks) > 1 and len(ws) == 1:
         blocks = (torch.cat(blocks, dim=-1),)
     widths = [blk.shape[-1] for blk in blocks]
+    member_norms = [list(zip(g.unbind(0), beta.unbind(0))) for g, beta in norms]
     outs = []
-    for layers in _member_layers(ws, bs):
+    for k, layers in enumerate(_member_layers(ws, bs)):
         h = blocks[0]
         for i, (w, b) in enumerate(layers[:-1]):
             if i == 0 and len(blocks) > 1:
@@ -101,9 +113,12 @@ def _ensemble_forward(
                 h = torch.addmm(b, blocks[-1], parts[-1])
                 for blk, part in zip(blocks[-2::-1], parts[-2::-1]):
                     h = torch.addmm(h, blk, part)
-                h = h.relu_()
             else:
-                h = torch.addmm(b, h, w).relu_()
+                h = torch.addmm(b, h, w)
+            if member_norms:
+                gain, shift = member_norms[i][k]
+                h = F.layer_norm(h, gain.shape, gain, shift)
+            h = h.relu_()
         w, b = layers[-1]
         if w.shape[1] == 1 and h.dtype == w.dtype:  # (autocast does not cover addmv)
             outs.append(torch.addmv(b[0], h, w[:, 0]).unsqueeze(-1))
@@ -124,6 +139,8 @@ class MLP(nn.Module):
         hidden_sizes: hidden layer widths.
         output_init_scale: half-width of the output layer's uniform initialisation; ``None``
             keeps PyTorch's default.
+        layer_norm: a LayerNorm (``norms[l]``, gain 1 and bias 0 at initialisation) after each
+            hidden linear layer, before the ReLU.
     """
 
     def __init__(
@@ -132,6 +149,7 @@ class MLP(nn.Module):
         out_dim: int,
         hidden_sizes: Sequence[int] = (256, 256),
         output_init_scale: float | None = OUTPUT_INIT_SCALE,
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
         self.in_dim = check_dim(in_dim, "in_dim")
@@ -140,6 +158,10 @@ class MLP(nn.Module):
         widths = (self.in_dim, *self.hidden_sizes)
         self.hidden = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(widths))
         self.out = nn.Linear(widths[-1], self.out_dim)
+        # Not random at initialisation: the other layers draw exactly what they did without it.
+        self.norms = (
+            nn.ModuleList(nn.LayerNorm(h) for h in self.hidden_sizes) if layer_norm else None
+        )
         if output_init_scale is not None:
             nn.init.uniform_(self.out.weight, -output_init_scale, output_init_scale)
             nn.init.uniform_(self.out.bias, -output_init_scale, output_init_scale)
@@ -153,10 +175,15 @@ class MLP(nn.Module):
         Returns:
             Shape (..., hidden_sizes[-1]) (the input itself when there are no hidden layers).
         """
-        for layer in self.hidden:
+        for i, layer in enumerate(self.hidden):
             # F.linear, not layer(x): the same op without nn.Module's call overhead. In-place
-            # ReLU is safe: linear's backward keeps only its input.
-            x = F.relu(F.linear(x, layer.weight, layer.bias), inplace=True)
+            # ReLU is safe: linear's backward keeps only its input (layer_norm's its input and
+            # statistics).
+            x = F.linear(x, layer.weight, layer.bias)
+            if self.norms is not None:
+                norm = self.norms[i]
+                x = F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+            x = F.relu(x, inplace=True)
         return x
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -191,6 +218,8 @@ class EnsembleMLP(nn.Module):
         out_dim: output width of each member.
         hidden_sizes: hidden layer widths.
         output_init_scale: as in :class:`MLP`.
+        layer_norm: as in :class:`MLP`, one LayerNorm per member and hidden layer; its gains
+            and biases are stacked as ``norm_weights[l]`` and ``norm_biases[l]`` (K, out_l).
     """
 
     def __init__(
@@ -200,6 +229,7 @@ class EnsembleMLP(nn.Module):
         out_dim: int,
         hidden_sizes: Sequence[int] = (256, 256),
         output_init_scale: float | None = OUTPUT_INIT_SCALE,
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
         self.num_members = check_dim(num_members, "num_members")
@@ -225,6 +255,14 @@ class EnsembleMLP(nn.Module):
                     nn.init.uniform_(bias[m], -bound, bound)
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(bias))
+        self.layer_norm = bool(layer_norm)
+        if self.layer_norm:
+            self.norm_weights = nn.ParameterList(
+                nn.Parameter(torch.ones(k, h)) for h in self.hidden_sizes
+            )
+            self.norm_biases = nn.ParameterList(
+                nn.Parameter(torch.zeros(k, h)) for h in self.hidden_sizes
+            )
 
     def forward(
         self, x: torch.Tensor | Sequence[torch.Tensor], detach_params: bool = False
@@ -252,7 +290,13 @@ class EnsembleMLP(nn.Module):
             )
         ws = [w.detach() if detach_params else w for w in self.weights]
         bs = [b.detach() if detach_params else b for b in self.biases]
-        out = _ensemble_forward(blocks, ws, bs)
+        norms: list[tuple[torch.Tensor, torch.Tensor]] = []
+        if self.layer_norm:
+            norms = [
+                (g.detach(), beta.detach()) if detach_params else (g, beta)
+                for g, beta in zip(self.norm_weights, self.norm_biases)
+            ]
+        out = _ensemble_forward(blocks, ws, bs, norms)
         return out.to(blocks[0].dtype)  # float32 out of a bf16-autocast forward
 
     def min_detached(self, x: torch.Tensor | Sequence[torch.Tensor]) -> torch.Tensor:

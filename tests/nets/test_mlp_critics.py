@@ -178,3 +178,93 @@ def test_twin_q_z_block_matches_the_concatenated_pass() -> None:
     params = [z, *q.parameters()]
     for x, y in zip(torch.autograd.grad(out.sum(), params), torch.autograd.grad(ref.sum(), params)):
         torch.testing.assert_close(x, y)
+
+
+# --------------------------------------------------------------------- LayerNorm critics
+def _member_forward_ln(net: EnsembleMLP, k: int, x: torch.Tensor) -> torch.Tensor:
+    """Member k with its LayerNorms, layer by layer (the reference)."""
+    h = x
+    n_layers = len(net.weights)
+    for i, (w, b) in enumerate(zip(net.weights, net.biases)):
+        h = h @ w[k] + b[k]
+        if i < n_layers - 1:
+            g, beta = net.norm_weights[i][k], net.norm_biases[i][k]
+            h = F.relu(F.layer_norm(h, g.shape, g, beta))
+    return h
+
+
+def test_layer_norm_absent_by_default_and_present_when_asked() -> None:
+    torch.manual_seed(0)
+    plain = EnsembleMLP(2, 4, 1, (6, 5))
+    torch.manual_seed(0)
+    normed = EnsembleMLP(2, 4, 1, (6, 5), layer_norm=True)
+    assert not any("norm" in k for k in plain.state_dict())
+    extra = set(normed.state_dict()) - set(plain.state_dict())
+    assert extra == {"norm_weights.0", "norm_weights.1", "norm_biases.0", "norm_biases.1"}
+    assert normed.norm_weights[0].shape == (2, 6) and normed.norm_biases[1].shape == (2, 5)
+    # LayerNorm parameters are not random: every other tensor is initialised as without them.
+    for k, v in plain.state_dict().items():
+        assert torch.equal(v, normed.state_dict()[k]), k
+    torch.manual_seed(1)
+    mlp = MLP(4, 1, (6, 5))
+    torch.manual_seed(1)
+    mlp_ln = MLP(4, 1, (6, 5), layer_norm=True)
+    assert mlp.norms is None and [type(m) for m in mlp_ln.norms] == [torch.nn.LayerNorm] * 2
+    assert set(mlp_ln.state_dict()) - set(mlp.state_dict()) == {
+        f"norms.{i}.{p}" for i in (0, 1) for p in ("weight", "bias")
+    }
+    x = torch.randn(8, 4)
+    assert not torch.allclose(mlp(x), mlp_ln(x))
+    q = TwinQNetwork(3, 2, 4, (6, 6), layer_norm=True)
+    v = VNetwork(3, 4, (6, 6), layer_norm=True)
+    assert q.net.layer_norm and v.net.norms is not None
+    assert (
+        not TwinQNetwork(3, 2, 4, (6, 6)).net.layer_norm and VNetwork(3, 4, (6,)).net.norms is None
+    )
+
+
+@pytest.mark.parametrize("hidden", [(), (7,), (5, 6, 4)])
+def test_layer_norm_ensemble_equals_separate_members(hidden: tuple[int, ...]) -> None:
+    torch.manual_seed(0)
+    net = EnsembleMLP(3, in_dim=4, out_dim=1, hidden_sizes=hidden, layer_norm=True)
+    with torch.no_grad():  # gains and biases away from 1 and 0, different per member
+        for g, beta in zip(net.norm_weights, net.norm_biases):
+            g.uniform_(0.5, 1.5)
+            beta.normal_()
+    x = torch.randn(9, 4, requires_grad=True)
+    out = net(x)
+    assert out.shape == (3, 9, 1)
+    for k in range(3):
+        torch.testing.assert_close(out[k], _member_forward_ln(net, k, x))
+    # Gradients (LayerNorm parameters included) match the reference too.
+    out.pow(2).sum().backward()
+    got = [p.grad.clone() for p in net.parameters()] + [x.grad.clone()]
+    net.zero_grad()
+    x_ref = x.detach().clone().requires_grad_(True)
+    sum(_member_forward_ln(net, k, x_ref).pow(2).sum() for k in range(3)).backward()
+    want = [p.grad for p in net.parameters()] + [x_ref.grad]
+    for g, w in zip(got, want):
+        torch.testing.assert_close(g, w)
+    # Column blocks and the detached minimum go through the same LayerNorms.
+    xd = x.detach()
+    torch.testing.assert_close(net((xd[:, :3], xd[:, 3:])), net(xd))
+    xm = xd.clone().requires_grad_(True)
+    net.zero_grad()
+    net.min_detached(xm).sum().backward()
+    assert xm.grad is not None and all(p.grad is None for p in net.parameters())
+
+
+def test_layer_norm_makes_the_critics_invariant_to_the_hidden_scale() -> None:
+    torch.manual_seed(0)
+    q = TwinQNetwork(3, 2, 0, (8, 8), layer_norm=True)
+    v = VNetwork(3, 0, (8, 8), layer_norm=True)
+    obs, act = torch.randn(6, 3), torch.rand(6, 2) * 2 - 1
+    q0, v0 = q(obs, act), v(obs)
+    assert q0.shape == (2, 6, 1) and v0.shape == (6, 1)
+    with torch.no_grad():  # scale the first hidden layer's pre-activation by 10
+        q.net.weights[0].mul_(10.0)
+        q.net.biases[0].mul_(10.0)
+        v.net.hidden[0].weight.mul_(10.0)
+        v.net.hidden[0].bias.mul_(10.0)
+    torch.testing.assert_close(q(obs, act), q0, rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(v(obs), v0, rtol=1e-4, atol=1e-6)
