@@ -33,6 +33,7 @@ ALGOS = ("pearl", "sac", "sac_oracle")
 LOGGER_MODES = ("disabled", "offline", "online")
 SAC_VARIANTS = ("v_target", "twin_target_auto_alpha")
 MATMUL_DTYPES = ("float32", "bfloat16")  # AgentConfig.matmul_dtype (torch-free copy)
+MAX_N_STEP = 100  # largest algo.n_step (pearl_fluid.data.buffer.MAX_N_STEP, torch-free copy)
 ARCHS = ("cpu", "cuda", "auto")
 
 
@@ -102,6 +103,8 @@ class AlgoConfig:
     target_entropy: float | None = None  # auto-alpha target (None = -action_dim)
     matmul_dtype: str = "float32"  # "bfloat16": bf16 matrix products in the update (autocast)
     compile: bool = False  # torch.compile the update's losses (tens of seconds at the first update)
+    n_step: int = 1  # n-step returns in the critic target, 1..100 (1 = one-step, PEARL)
+    critic_layer_norm: bool = False  # LayerNorm after each hidden layer of the Q and V networks
 
 
 @dataclass
@@ -355,6 +358,18 @@ def validate(cfg: DictConfig) -> None:
         "algo.matmul_dtype",
         cfg.algo.matmul_dtype,
         " | ".join(MATMUL_DTYPES),
+    )
+    _check(
+        not isinstance(cfg.algo.n_step, bool) and 1 <= cfg.algo.n_step <= MAX_N_STEP,
+        "algo.n_step",
+        cfg.algo.n_step,
+        f"an integer in [1, {MAX_N_STEP}]",
+    )
+    _check(
+        isinstance(cfg.algo.critic_layer_norm, bool),
+        "algo.critic_layer_norm",
+        cfg.algo.critic_layer_norm,
+        "true | false",
     )
     _check(cfg.sim.arch in ARCHS, "sim.arch", cfg.sim.arch, " | ".join(ARCHS))
     _check(cfg.sim.default_fp in ("f32", "f64"), "sim.default_fp", cfg.sim.default_fp, "f32|f64")

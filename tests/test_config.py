@@ -108,6 +108,8 @@ def test_wrong_type_fails_at_compose_time() -> None:
         ("algo.name=ppo", "algo.name"),
         ("logger.mode=cloud", "logger.mode"),
         ("algo.discount=1.5", "algo.discount"),
+        ("algo.n_step=0", "algo.n_step"),
+        ("algo.n_step=101", "algo.n_step"),
         ("seed=-3", "seed"),
         ("meta_test.split=valid", "meta_test.split"),
         ("train.num_initial_steps=0", "train.num_initial_steps"),
@@ -131,6 +133,25 @@ def test_torch_free_name_lists_match_the_rl_core() -> None:
     validate(compose(["algo.matmul_dtype=bfloat16"]))
     with pytest.raises(ValueError, match=r"algo\.matmul_dtype"):
         validate(compose(["algo.matmul_dtype=float16"]))
+
+
+def test_sample_efficiency_options_reach_the_agent_config() -> None:
+    from pearl_fluid import config
+    from pearl_fluid.data import buffer
+    from pearl_fluid.train.factories import agent_config
+
+    assert config.MAX_N_STEP == buffer.MAX_N_STEP
+    default = agent_config(compose([]))
+    assert default.n_step == 1 and default.critic_layer_norm is False
+    cfg = compose(["algo.n_step=100", "algo.critic_layer_norm=true"])
+    validate(cfg)
+    agent = agent_config(cfg)
+    assert agent.n_step == 100 and agent.critic_layer_norm is True
+    agent.validate()
+    with pytest.raises(ConfigCompositionException):
+        compose(["algo.critic_layer_norm=maybe"])
+    with pytest.raises(ConfigCompositionException):
+        compose(["algo.n_step=2.5"])
 
 
 @pytest.mark.parametrize(

@@ -19,6 +19,10 @@ The equations (``y`` is the critic target, ``alpha`` the entropy temperature):
 - information bottleneck (eq. 8): ``L_KL = lambda sum_t KL(q(z | c_t) || N(0, I))``
 
 Brackets ``[...]`` and ``y`` are constants (no gradient); ``s_r`` is the reward scale.
+
+With n-step returns (``algo.n_step``) ``r`` is the discounted sum of the next ``m <= n``
+rewards, ``s'`` the state ``m`` steps ahead and ``gamma`` becomes the per-row ``gamma^m``
+(``discount`` given as an (N, 1) tensor; ``pearl_fluid.data.buffer``).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ def value_target_backup(
     rewards: torch.Tensor,
     terminals: torch.Tensor,
     next_v: torch.Tensor,
-    discount: float,
+    discount: float | torch.Tensor,
     reward_scale: float,
 ) -> torch.Tensor:
     """PEARL's critic target ``s_r r + gamma (1 - d) V_bar(s', z)``.
@@ -43,7 +47,7 @@ def value_target_backup(
         rewards: shape (N, 1).
         terminals: 1.0 where terminated, shape (N, 1).
         next_v: target-network value of the next state, shape (N, 1).
-        discount: ``gamma``.
+        discount: ``gamma``, or per row ``gamma^m`` of an n-step batch, shape (N, 1).
         reward_scale: ``s_r``.
 
     Returns:
@@ -58,7 +62,7 @@ def twin_target_backup(
     next_q: torch.Tensor,
     next_log_prob: torch.Tensor,
     alpha: torch.Tensor | float,
-    discount: float,
+    discount: float | torch.Tensor,
     reward_scale: float,
 ) -> torch.Tensor:
     """SAC v2's target ``s_r r + gamma (1 - d) (min_k Q_bar_k(s', a') - alpha log pi(a'|s'))``.
@@ -69,7 +73,7 @@ def twin_target_backup(
         next_q: target Q values of the sampled next action, shape (K, N, 1).
         next_log_prob: ``log pi(a' | s')``, shape (N, 1).
         alpha: temperature (scalar).
-        discount: ``gamma``.
+        discount: ``gamma``, or per row ``gamma^m`` of an n-step batch, shape (N, 1).
         reward_scale: ``s_r``.
 
     Returns:

@@ -25,7 +25,7 @@ import torch
 
 from pearl_fluid.algos import losses
 from pearl_fluid.algos.sac import SAC_VARIANTS, SACNetworks, polyak_update, sac_losses
-from pearl_fluid.data.buffer import TransitionBatch
+from pearl_fluid.data.buffer import MAX_N_STEP, NStepBatch, TransitionBatch
 from pearl_fluid.nets.encoder import GaussianContextEncoder, GaussianPosterior
 from pearl_fluid.nets.mlp import check_sizes
 
@@ -45,6 +45,7 @@ ARCHITECTURE_FIELDS = (
     "use_information_bottleneck",
     "use_next_obs_in_context",
     "encoder_precision_rank",
+    "critic_layer_norm",
 )
 
 
@@ -91,6 +92,12 @@ class AgentConfig:
             gradients as eager up to float rounding and the same sampling stream (the noise is
             drawn outside the graph); compiling costs tens of seconds at the first update and
             again for every new batch shape (docs/algorithms.md, "Update throughput").
+        n_step: ``n`` of the critic target's n-step returns (1 = one-step, PEARL). The agent
+            learns from whatever batch it is given (an n-step batch carries its per-row
+            ``discounts``); the trainer samples its batches with this ``n``
+            (``MultiTaskReplayBuffer.sample``; docs/algorithms.md, "Sample-efficiency options").
+        critic_layer_norm: LayerNorm (with gain and bias) after each hidden linear layer of the
+            Q and V networks, before the ReLU (not in oyster; the policy is unchanged).
     """
 
     latent_dim: int = 5
@@ -117,6 +124,8 @@ class AgentConfig:
     seed: int | None = None
     matmul_dtype: str = "float32"
     compile: bool = False
+    n_step: int = 1
+    critic_layer_norm: bool = False
 
     def validate(self) -> None:
         """Raise ``ValueError`` / ``TypeError`` naming the first invalid field."""
@@ -151,6 +160,12 @@ class AgentConfig:
             )
         if not isinstance(self.compile, bool):
             raise TypeError(f"compile must be a bool, got {self.compile!r}")
+        if isinstance(self.n_step, bool) or not isinstance(self.n_step, int):
+            raise TypeError(f"n_step must be an int, got {self.n_step!r}")
+        if not 1 <= self.n_step <= MAX_N_STEP:
+            raise ValueError(f"n_step must be in [1, {MAX_N_STEP}], got {self.n_step}")
+        if not isinstance(self.critic_layer_norm, bool):
+            raise TypeError(f"critic_layer_norm must be a bool, got {self.critic_layer_norm!r}")
 
     def architecture(self) -> dict[str, Any]:
         """The shape-defining fields as plain Python values (stored in checkpoints)."""
@@ -239,6 +254,7 @@ class PEARLAgent:
                 cfg.hidden_sizes,
                 cfg.sac_variant,
                 cfg.init_alpha,
+                critic_layer_norm=cfg.critic_layer_norm,
             ).to(self.device)
             self.encoder: GaussianContextEncoder | None = None
             if self.latent_dim > 0:
@@ -397,9 +413,13 @@ class PEARLAgent:
         return action.cpu().numpy()
 
     # ------------------------------------------------------------------------------ learning
-    def _check_batch(self, batch: TransitionBatch, context: torch.Tensor | None) -> int:
-        if not isinstance(batch, TransitionBatch):
-            raise TypeError(f"batch must be a TransitionBatch, got {type(batch).__name__}")
+    def _check_batch(
+        self, batch: TransitionBatch | NStepBatch, context: torch.Tensor | None
+    ) -> int:
+        if not isinstance(batch, (TransitionBatch, NStepBatch)):
+            raise TypeError(
+                f"batch must be a TransitionBatch or NStepBatch, got {type(batch).__name__}"
+            )
         if batch.obs.dim() != 3:
             raise ValueError(f"batch.obs must be (T, B, D), got {tuple(batch.obs.shape)}")
         t, b = batch.obs.shape[:2]
@@ -410,6 +430,8 @@ class PEARLAgent:
             "next_obs": (t, b, self.obs_dim),
             "terminals": (t, b, 1),
         }
+        if isinstance(batch, NStepBatch):
+            expected["discounts"] = (t, b, 1)
         for name, shape in expected.items():
             got = tuple(getattr(batch, name).shape)
             if got != shape:
@@ -429,11 +451,14 @@ class PEARLAgent:
                 raise ValueError("update(): context is empty (N = 0)")
         return t * b
 
-    def update(self, batch: TransitionBatch, context: torch.Tensor | None) -> dict[str, float]:
+    def update(
+        self, batch: TransitionBatch | NStepBatch, context: torch.Tensor | None
+    ) -> dict[str, float]:
         """One gradient step of every network on a multi-task batch.
 
         Args:
-            batch: transitions of T tasks, tensors (T, B, ...).
+            batch: transitions of T tasks, tensors (T, B, ...); an :class:`NStepBatch` gives
+                the critic target n-step returns with its per-row discounts.
             context: context of the same T tasks, (T, N, C), or ``None`` when
                 ``latent_dim == 0``.
 
@@ -488,13 +513,14 @@ class PEARLAgent:
         """The summed loss of one update (every network's, plus the KL) and its metrics.
 
         Args:
-            flat: obs, actions, rewards, next_obs, terminals of the batch, each (T * B, ...).
+            flat: obs, actions, rewards, next_obs, terminals (and the discounts of an n-step
+                batch) of the batch, each (T * B, ...).
             context: (T, N, C) or ``None``.
             noise: from :meth:`_draw_noise`.
             t: number of tasks T.
         """
         eps_z, next_pi_noise, pi_noise = noise
-        obs, actions, rewards, next_obs, terminals = flat
+        obs, actions, rewards, next_obs, terminals, *discounts = flat
         n = obs.shape[0]
         dev = self.device
         metrics: losses.Metrics = {}
@@ -531,6 +557,7 @@ class PEARLAgent:
             cfg.policy_pre_activation_reg,
             pi_noise=pi_noise,
             next_pi_noise=next_pi_noise,
+            discounts=discounts[0] if discounts else None,
         )
         metrics.update(m)
         total = sum(loss_terms.values())

@@ -73,6 +73,8 @@ class SACNetworks(nn.Module):
         hidden_sizes: hidden widths of policy, Q and V networks.
         variant: one of :data:`SAC_VARIANTS`.
         init_alpha: initial temperature of the auto-tuned variant.
+        critic_layer_norm: LayerNorm after each hidden linear layer of the Q and V networks
+            (and their targets); the policy has none.
     """
 
     def __init__(
@@ -83,6 +85,7 @@ class SACNetworks(nn.Module):
         hidden_sizes: Sequence[int],
         variant: str = "v_target",
         init_alpha: float = 1.0,
+        critic_layer_norm: bool = False,
     ) -> None:
         super().__init__()
         if variant not in SAC_VARIANTS:
@@ -91,18 +94,21 @@ class SACNetworks(nn.Module):
             raise ValueError(f"init_alpha must be > 0, got {init_alpha}")
         self.variant = variant
         self.policy = TanhGaussianPolicy(obs_dim + latent_dim, action_dim, hidden_sizes)
-        self.qf = TwinQNetwork(obs_dim, action_dim, latent_dim, hidden_sizes)
+        ln = bool(critic_layer_norm)
+        self.qf = TwinQNetwork(obs_dim, action_dim, latent_dim, hidden_sizes, layer_norm=ln)
         self.qf_target: TwinQNetwork | None = None
         self.vf: VNetwork | None = None
         self.vf_target: VNetwork | None = None
         self.log_alpha: nn.Parameter | None = None
         if variant == "v_target":
-            self.vf = VNetwork(obs_dim, latent_dim, hidden_sizes)
-            self.vf_target = VNetwork(obs_dim, latent_dim, hidden_sizes)
+            self.vf = VNetwork(obs_dim, latent_dim, hidden_sizes, layer_norm=ln)
+            self.vf_target = VNetwork(obs_dim, latent_dim, hidden_sizes, layer_norm=ln)
             self.vf_target.load_state_dict(self.vf.state_dict())
             self.vf_target.requires_grad_(False)
         else:
-            self.qf_target = TwinQNetwork(obs_dim, action_dim, latent_dim, hidden_sizes)
+            self.qf_target = TwinQNetwork(
+                obs_dim, action_dim, latent_dim, hidden_sizes, layer_norm=ln
+            )
             self.qf_target.load_state_dict(self.qf.state_dict())
             self.qf_target.requires_grad_(False)
             self.log_alpha = nn.Parameter(torch.tensor(float(init_alpha)).log())
@@ -135,6 +141,7 @@ def sac_losses(
     generator: torch.Generator | None = None,
     pi_noise: torch.Tensor | None = None,
     next_pi_noise: torch.Tensor | None = None,
+    discounts: torch.Tensor | None = None,
 ) -> tuple[dict[str, torch.Tensor], losses.Metrics]:
     """All SAC losses of one step, each reaching only its own network.
 
@@ -161,6 +168,9 @@ def sac_losses(
         pi_noise: the policy sample's standard normal noise, shape (N, A); ``None`` draws it
             from ``generator``.
         next_pi_noise: the same for the next action (auto-alpha variant), shape (N, A).
+        discounts: per-row bootstrap discount ``gamma^m`` of an n-step batch (``rewards`` the
+            m-step discounted sums, ``next_obs`` the state m steps ahead), shape (N, 1);
+            ``None`` = ``discount`` (one-step).
 
     Returns:
         ``(losses, metrics)``: ``losses`` maps ``"qf"``, ``"policy"`` and ``"vf"`` or
@@ -174,16 +184,17 @@ def sac_losses(
     alpha = nets.log_alpha.detach().exp() if auto_alpha else 1.0
 
     # Critic target (constant).
+    gamma = discount if discounts is None else discounts
     with torch.no_grad():
         if auto_alpha:
             nxt = nets.policy(_cat(next_obs, z_d), generator=generator, noise=next_pi_noise)
             next_q = nets.qf_target(next_obs, nxt.action, z_d)
             y = losses.twin_target_backup(
-                rewards, terminals, next_q, nxt.log_prob, alpha, discount, reward_scale
+                rewards, terminals, next_q, nxt.log_prob, alpha, gamma, reward_scale
             )
         else:
             next_v = nets.vf_target(next_obs, z_d)
-            y = losses.value_target_backup(rewards, terminals, next_v, discount, reward_scale)
+            y = losses.value_target_backup(rewards, terminals, next_v, gamma, reward_scale)
 
     # Critic: the only loss through which z (and so the encoder) receives gradient.
     out["qf"], m = losses.twin_q_loss(nets.qf(obs, actions, z), y)

@@ -372,6 +372,8 @@ def agent_config(cfg: DictConfig) -> AgentConfig:
         target_entropy=None if a.target_entropy is None else float(a.target_entropy),
         matmul_dtype=str(a.matmul_dtype),
         compile=bool(a.compile),
+        n_step=int(a.n_step),
+        critic_layer_norm=bool(a.critic_layer_norm),
         seed=int(cfg.seed),
     )
 

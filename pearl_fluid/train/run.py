@@ -208,11 +208,15 @@ class TrainingRun:
         return metrics
 
     def train_step(self) -> dict[str, float]:
-        """One gradient step on a meta-batch of training tasks (oyster: with replacement)."""
+        """One gradient step on a meta-batch of training tasks (oyster: with replacement); with
+        ``algo.n_step > 1`` the RL batch holds n-step returns (the context stays one-step)."""
         cfg = self.cfg.train
         ids = self.generator.integers(0, len(self.train_tasks), size=int(cfg.meta_batch)).tolist()
         device = self.agent.device
-        batch = self.rl_buffer.sample(ids, int(cfg.batch_size), self.generator, device=device)
+        a = self.agent.cfg
+        batch = self.rl_buffer.sample(
+            ids, int(cfg.batch_size), self.generator, device, n_step=a.n_step, discount=a.discount
+        )
         context = None
         if self.use_z:
             context = self.enc_buffer.sample_context(

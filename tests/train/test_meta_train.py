@@ -124,6 +124,30 @@ def test_resume_continues_exactly(tmp_path: Path) -> None:
     assert _deterministic_rows(tmp_path / "straight") == _deterministic_rows(tmp_path / "split")
 
 
+def test_n_step_and_layer_norm_critics_train_and_resume_exactly(tmp_path: Path) -> None:
+    common = (
+        "logger.video=false",
+        "logger.plots=false",
+        "train.checkpoint_every=1",
+        "algo.n_step=3",
+        "algo.critic_layer_norm=true",
+    )
+    meta_train(_cfg(tmp_path / "straight", "train.num_iterations=2", *common))
+    meta_train(_cfg(tmp_path / "split", "train.num_iterations=1", *common))
+    resumed = _cfg(tmp_path / "ignored", "train.num_iterations=2", *common)
+    resumed.train.resume = str(tmp_path / "split")
+    meta_train(resumed)
+    _assert_same_agent(tmp_path / "straight", tmp_path / "split")
+    rows = _deterministic_rows(tmp_path / "straight")
+    assert rows == _deterministic_rows(tmp_path / "split")
+    state = ck.load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
+    assert state["agent"]["config"]["n_step"] == 3
+    assert any("norm_weights" in k for k in state["agent"]["nets"])
+    assert state["rl_buffer"]["episode_ends"].any()
+    losses = [v for r in rows for k, v in r.items() if k.startswith("losses/") and v is not None]
+    assert losses and all(math.isfinite(v) for v in losses)
+
+
 def test_resume_refuses_a_changed_config_and_an_existing_dir(tmp_path: Path) -> None:
     run = tmp_path / "run"
     meta_train(_cfg(run, "train.num_iterations=1", "logger.video=false"))
@@ -242,10 +266,18 @@ def test_resume_accepts_settings_added_after_the_run_at_their_default() -> None:
     cfg = compose(["debug=default"])
     saved = OmegaConf.to_container(cfg, resolve=True)
     del saved["train"]["posterior_from_start"], saved["encoder"]["precision_rank"]
-    check_resume({"config": yaml.safe_dump(saved), "path": "old"}, cfg)
+    del saved["algo"]["n_step"], saved["algo"]["critic_layer_norm"]
+    old = {"config": yaml.safe_dump(saved), "path": "old", "state": {"iteration": 0}}
+    check_resume(old, cfg)
     cfg.encoder.precision_rank = 2
     with pytest.raises(ck.CheckpointError, match=r"encoder\.precision_rank"):
-        check_resume({"config": yaml.safe_dump(saved), "path": "old"}, cfg)
+        check_resume(old, cfg)
+    cfg.encoder.precision_rank = 0
+    for key, value in (("n_step", 3), ("critic_layer_norm", True)):
+        changed = cfg.copy()
+        changed.algo[key] = value
+        with pytest.raises(ck.CheckpointError, match=rf"algo\.{key}"):
+            check_resume(old, changed)
 
 
 def test_evaluation_splits_by_the_tasks_taken(tmp_path: Path) -> None:
