@@ -30,3 +30,10 @@ def compare():
 def common():
     """experiments/ball_lift/common.py."""
     return _load("common")
+
+
+@pytest.fixture(scope="session")
+def stats():
+    """experiments/ball_lift/stats.py (needs rliable, the ``study`` extra)."""
+    pytest.importorskip("rliable", reason="rliable is the study extra: pip install -e '.[study]'")
+    return _load("stats")
