@@ -60,7 +60,7 @@ def time_play_loop(env, controller, warmup: int, steps: int) -> dict:
     """Warm ``env`` up, then time ``steps`` play-loop steps; returns the row's numbers."""
     import numpy as np
 
-    from pearl_fluid.envs.ball_lift import hud_lines
+    from pearl_fluid.envs.ball_lift_core import hud_lines
     from pearl_fluid.envs.play import to_gui_image
 
     obs, info = env.reset(seed=0)

@@ -48,7 +48,7 @@ def run_pd(solver: dict, steps: int, width: int):
 
 def frames(env, reward: float, label: str, styles) -> list:
     """Frames of ``env`` in ``styles``, its HUD plus a line naming the solver resolution."""
-    from pearl_fluid.envs.ball_lift import hud_lines
+    from pearl_fluid.envs.ball_lift_core import hud_lines
 
     hud = [*hud_lines(env.sim, 0, reward), label]
     return [env.sim.frame(0, hud, style=s) for s in styles]

@@ -77,7 +77,7 @@ def collect_fields(family: Any, sets: dict, steps: int, stride: int, seed: int) 
 
 def venv_observe(venv: Any) -> tuple[dict, list]:
     """The current batched observation after per-env resets (no step)."""
-    from pearl_fluid.envs.ball_lift import step_info
+    from pearl_fluid.envs.ball_lift_core import step_info
 
     obs = venv.sim.observe()
     batch = {"field": obs["field"], "state": obs["state"]}

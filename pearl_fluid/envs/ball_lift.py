@@ -94,13 +94,15 @@ from gymnasium import spaces
 from pearl_fluid.envs.actions import validate_action
 from pearl_fluid.envs.ball_lift_core import (
     DEFAULT_TASK,
-    STATE_BOUND,
-    STATE_DIM,
     STATE_NAMES,
     TASK_KEYS,
     BallLiftConfig,
     BallLiftSim,
+    hud_lines,
     make_config,
+    make_observation_space,
+    single_obs,
+    step_info,
 )
 
 __all__ = [
@@ -109,42 +111,7 @@ __all__ = [
     "TASK_KEYS",
     "BallLift",
     "BallLiftConfig",
-    "make_observation_space",
 ]
-
-
-def make_observation_space(config: BallLiftConfig) -> spaces.Dict:
-    """The single-env observation space for ``config`` (see the module docstring)."""
-    entries: dict[str, spaces.Space] = {}
-    if config.observe_field:
-        H, W = config.field_resolution
-        entries["field"] = spaces.Box(-1.0, 1.0, (3, H, W), dtype=np.float32)
-    entries["state"] = spaces.Box(-STATE_BOUND, STATE_BOUND, (STATE_DIM,), dtype=np.float32)
-    return spaces.Dict(entries)
-
-
-def step_info(obs: Mapping[str, Any], e: int, sim: BallLiftSim, clipped: int) -> dict:
-    """The ``info`` dict of env ``e`` after a step or reset."""
-    return {
-        "ball_height": float(obs["height"][e]),
-        "target_height": float(sim.target[e]),
-        "reward_height": float(obs["reward_height"][e]),
-        "reward_velocity": float(obs["reward_velocity"][e]),
-        "nonfinite": bool(obs["nonfinite"][e]),
-        "ball_left_box": bool(obs["ball_left_box"][e]),
-        "clipped_actions": int(clipped),
-        "time": float(sim.steps[e] * sim.step_duration),
-        "particles": int(obs["particles"][e]),
-        "dropped_particles": int(obs["dropped"][e]),
-    }
-
-
-def single_obs(obs: Mapping[str, Any], e: int) -> dict[str, np.ndarray]:
-    """Env ``e``'s observation dict out of the batched pieces."""
-    out = {"state": obs["state"][e]}
-    if obs["field"] is not None:
-        out = {"field": obs["field"][e], **out}
-    return out
 
 
 class BallLift(gym.Env):
@@ -240,10 +207,3 @@ class BallLift(gym.Env):
 
     def close(self) -> None:
         """Nothing to release (Taichi fields live as long as the runtime)."""
-
-
-def hud_lines(sim: BallLiftSim, e: int, reward: float) -> list[str]:
-    """HUD text of env ``e``: time, last reward, ball height."""
-    t = sim.steps[e] * sim.step_duration
-    height = sim.ball_height(e)
-    return [f"T {t:5.2f}S  R {reward:5.2f}", f"H {height:5.3f}M  C* {sim.target[e]:4.2f}"]

@@ -5,6 +5,8 @@ the single env (``BallLift``, E = 1) and the vector env (``BallLiftVectorEnv``) 
 applying a task's physical parameters (runtime fields, never a recompile), resetting one
 environment's scene from a NumPy generator, stepping all active environments in ONE
 ``solver.run`` call, and turning the solver's batched read-outs into observations and rewards.
+The two envs' observation space, ``info`` dict, per-env observation and HUD text are here too
+(``make_observation_space``, ``step_info``, ``single_obs``, ``hud_lines``).
 Because both envs run exactly this code, env i of a batch sees the same episode as a single
 env with the same task and seed (up to the solver's batched-vs-single guarantee).
 """
@@ -16,6 +18,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from pearl_fluid.envs.ball_lift_spec import (
     DEFAULT_TASK,
@@ -363,3 +366,45 @@ class BallLiftSim:
             # Open sides stay undrawn, so a viewer sees water and ball leave through them.
             walls=[side for side, kind in cfg.boundary.items() if kind != "open"],
         )
+
+
+# ---- what the single and the vector env share ------------------------------------------
+def make_observation_space(config: BallLiftConfig) -> spaces.Dict:
+    """The single-env observation space for ``config`` (see the module docstring)."""
+    entries: dict[str, spaces.Space] = {}
+    if config.observe_field:
+        H, W = config.field_resolution
+        entries["field"] = spaces.Box(-1.0, 1.0, (3, H, W), dtype=np.float32)
+    entries["state"] = spaces.Box(-STATE_BOUND, STATE_BOUND, (STATE_DIM,), dtype=np.float32)
+    return spaces.Dict(entries)
+
+
+def step_info(obs: Mapping[str, Any], e: int, sim: BallLiftSim, clipped: int) -> dict:
+    """The ``info`` dict of env ``e`` after a step or reset."""
+    return {
+        "ball_height": float(obs["height"][e]),
+        "target_height": float(sim.target[e]),
+        "reward_height": float(obs["reward_height"][e]),
+        "reward_velocity": float(obs["reward_velocity"][e]),
+        "nonfinite": bool(obs["nonfinite"][e]),
+        "ball_left_box": bool(obs["ball_left_box"][e]),
+        "clipped_actions": int(clipped),
+        "time": float(sim.steps[e] * sim.step_duration),
+        "particles": int(obs["particles"][e]),
+        "dropped_particles": int(obs["dropped"][e]),
+    }
+
+
+def single_obs(obs: Mapping[str, Any], e: int) -> dict[str, np.ndarray]:
+    """Env ``e``'s observation dict out of the batched pieces."""
+    out = {"state": obs["state"][e]}
+    if obs["field"] is not None:
+        out = {"field": obs["field"][e], **out}
+    return out
+
+
+def hud_lines(sim: BallLiftSim, e: int, reward: float) -> list[str]:
+    """HUD text of env ``e``: time, last reward, ball height."""
+    t = sim.steps[e] * sim.step_duration
+    height = sim.ball_height(e)
+    return [f"T {t:5.2f}S  R {reward:5.2f}", f"H {height:5.3f}M  C* {sim.target[e]:4.2f}"]

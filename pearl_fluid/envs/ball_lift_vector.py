@@ -16,8 +16,15 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from pearl_fluid.envs.actions import validate_batch_actions
-from pearl_fluid.envs.ball_lift import hud_lines, make_observation_space, single_obs, step_info
-from pearl_fluid.envs.ball_lift_core import BallLiftConfig, BallLiftSim, make_config
+from pearl_fluid.envs.ball_lift_core import (
+    BallLiftConfig,
+    BallLiftSim,
+    hud_lines,
+    make_config,
+    make_observation_space,
+    single_obs,
+    step_info,
+)
 from pearl_fluid.envs.vector import BatchedEnv, seeds_for
 
 

@@ -31,7 +31,8 @@ import torch
 from omegaconf import DictConfig
 
 from pearl_fluid.tasks import TaskFamily, TaskParams
-from pearl_fluid.train.factories import ObsAdapter, oracle_matrix
+from pearl_fluid.train.factories import oracle_matrix
+from pearl_fluid.train.obs_adapter import ObsAdapter
 from pearl_fluid.train.rollout import adapt
 
 PROTOCOL = (

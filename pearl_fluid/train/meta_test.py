@@ -24,13 +24,13 @@ from pearl_fluid.train.evaluation import (
     write_task_rows,
 )
 from pearl_fluid.train.factories import (
-    ObsAdapter,
     init_runtime,
     make_adapter,
     make_agent,
     make_family,
 )
 from pearl_fluid.train.logging import resolve_run_dir, write_json
+from pearl_fluid.train.obs_adapter import ObsAdapter
 from pearl_fluid.train.plots import adaptation_curve
 
 # What an evaluation of a checkpoint takes from the current command line; the rest (task,

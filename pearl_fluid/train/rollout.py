@@ -24,7 +24,7 @@ import torch
 
 from pearl_fluid.algos.pearl import PEARLAgent
 from pearl_fluid.envs.vector import BatchedEnv
-from pearl_fluid.train.factories import ObsAdapter
+from pearl_fluid.train.obs_adapter import ObsAdapter
 
 
 @dataclass

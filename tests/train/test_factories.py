@@ -12,7 +12,7 @@ import pytest
 from gymnasium import spaces
 
 from pearl_fluid.config import compose
-from pearl_fluid.train.factories import ObsAdapter, pool_field
+from pearl_fluid.train.obs_adapter import ObsAdapter, pool_field
 
 FIELD = (3, 8, 12)  # C, H, W
 

@@ -12,7 +12,7 @@ import torch
 
 from pearl_fluid.algos.pearl import AgentConfig, PEARLAgent
 from pearl_fluid.tasks.point_goal import PointGoalFamily
-from pearl_fluid.train.factories import ObsAdapter
+from pearl_fluid.train.obs_adapter import ObsAdapter
 from pearl_fluid.train.rollout import adapt
 
 
