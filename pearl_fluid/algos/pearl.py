@@ -14,9 +14,11 @@ and the context of the same tasks and does one gradient step of every network::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
-from collections.abc import Sequence
+import os
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -201,6 +203,23 @@ def _inductor_keeping_relu_backward(gm: torch.fx.GraphModule, example_inputs: li
         return compile_fx(
             gm, example_inputs, config_patches={"fx_graph_cache": False}, decompositions=table
         )
+
+
+@contextlib.contextmanager
+def _compiling_outside_ci(active: bool) -> Iterator[None]:
+    """Hide the environment variable ``CI`` while a compiled update may compile.
+
+    Inductor asserts against a fallback kernel whose op has a decomposition whenever ``CI`` is
+    set (a check meant for PyTorch's own CI), and ReLU's gradient is such a deliberate fallback
+    (``_inductor_keeping_relu_backward``). The backward graph compiles at the first backward
+    pass, so the forward and the backward both run inside this context.
+    """
+    ci = os.environ.pop("CI", None) if active else None
+    try:
+        yield
+    finally:
+        if ci is not None:
+            os.environ["CI"] = ci
 
 
 def _to_plain(cfg: AgentConfig) -> dict[str, Any]:
@@ -475,13 +494,14 @@ class PEARLAgent:
         flat = tuple(x.to(dev, torch.float32).reshape(n, -1) for x in batch)
         noise = self._draw_noise(t, n)
         autocast_dtype = MATMUL_DTYPES[self.cfg.matmul_dtype]
-        with torch.autocast(
-            dev.type, dtype=autocast_dtype or torch.bfloat16, enabled=autocast_dtype is not None
-        ):
-            total, metrics = self._loss(flat, context, noise, t)
-        for p in self._params:  # zero_grad(set_to_none=True) without its per-call bookkeeping
-            p.grad = None
-        total.backward()
+        with _compiling_outside_ci(self.cfg.compile):
+            with torch.autocast(
+                dev.type, dtype=autocast_dtype or torch.bfloat16, enabled=autocast_dtype is not None
+            ):
+                total, metrics = self._loss(flat, context, noise, t)
+            for p in self._params:  # zero_grad(set_to_none=True) without its bookkeeping
+                p.grad = None
+            total.backward()
         self.optimizer.step()
         polyak_update(*self._target_pairs, self.cfg.tau)
         self.num_updates += 1
