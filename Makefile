@@ -21,7 +21,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.pearl-fluid-installed
 TORCH_INDEX_FLAG := $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL),)
 
-.PHONY: setup run test test-fast lint format bench clean
+.PHONY: setup run test test-fast test-readme lint format bench clean
 
 setup: $(STAMP)
 
@@ -41,6 +41,9 @@ test: setup
 
 test-fast: setup
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+test-readme: setup
+	$(BIN)/python -m pytest -m readme tests/test_readme.py $(PYTEST_ARGS)
 
 lint: setup
 	$(BIN)/ruff check pearl_fluid tests experiments

@@ -28,6 +28,12 @@ def _cuda_available() -> bool:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    # The README's commands (tests/test_readme.py) run only when asked for by marker.
+    if "readme" not in (config.getoption("markexpr") or ""):
+        skip_readme = pytest.mark.skip(reason="the README commands run with -m readme")
+        for item in items:
+            if "readme" in item.keywords:
+                item.add_marker(skip_readme)
     if _cuda_available():
         return
     skip_gpu = pytest.mark.skip(reason="no CUDA GPU on this machine")
