@@ -9,12 +9,12 @@ from the working tree): 128 x 128 policy, critics and context encoder, latent 5,
 training tasks with 10,000-transition rings, and the preset's adapted observation of 27
 features (11 of ball and tube state + a 16-dim field code).
 
-Each side (the working tree and ``--rev``, checked out once as a detached worktree under
-``/tmp/bench-rev-<rev>``) runs in its own worker subprocess whose ``PYTHONPATH`` is that side's
-source tree. A worker builds the agent and both buffers, fills them with the same synthetic
-transitions (seeded NumPy: 4,000 RL transitions and 250 encoder transitions per task, about
-the buffers' state half-way through a preset run), warms up, and then times blocks of updates
-on command over its stdin / stdout pipes. The parent alternates the blocks between the sides
+Each side (the working tree and ``--rev``, checked out once as a detached worktree in the
+system's temp dir) runs in its own worker subprocess whose ``PYTHONPATH`` is that side's
+source tree (``experiments/revisions.py``). A worker builds the agent and both buffers, fills
+them with the same synthetic transitions (seeded NumPy: 4,000 RL transitions and 250 encoder
+transitions per task, about the buffers' state half-way through a preset run), warms up, and
+then times blocks of updates on request. The parent alternates the blocks between the sides
 (the order flips every round), so a change in machine load hits both alike, and prints the
 median over rounds of updates/s by wall clock and by the worker thread's CPU time (which does
 not count time the thread sat descheduled behind other processes), and their ratio.
@@ -37,8 +37,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -126,13 +124,15 @@ def build(sizes: dict, seed: int, compile_update: bool = False):
 
 
 def worker(sizes: dict, seed: int, compile_update: bool = False) -> None:
-    """Build the learner, then serve timing requests.
+    """Build the learner, then serve timing requests (``revisions.serve``).
 
-    Protocol (one JSON object per line): the worker first writes ``{"ready": ..., "source":
-    path, "first_update": s}`` (the first update's wall time: the compile time when
-    compiling); each request ``{"n": N}`` on stdin is answered with ``{"wall": s, "cpu": s}``
-    for N updates; an empty line ends the worker.
+    The greeting carries ``source`` (the imported ``pearl_fluid``) and ``first_update`` (the
+    first update's wall time: the compile time when compiling); each request ``{"n": N}`` is
+    answered with ``{"wall": s, "cpu": s}`` for N updates.
     """
+    from revisions import serve, take_stdout
+
+    out = take_stdout()
     import torch
 
     torch.set_num_threads(1)
@@ -144,74 +144,43 @@ def worker(sizes: dict, seed: int, compile_update: bool = False) -> None:
     first = time.perf_counter() - t0
     for _ in range(WARMUP - 1):
         train_step()
-    hello = {"ready": True, "source": str(Path(pearl_fluid.__file__).parent), "first_update": first}
-    print(json.dumps(hello), flush=True)
-    for line in sys.stdin:
-        if not line.strip():
-            break
-        n = int(json.loads(line)["n"])
+
+    def timed(request: dict) -> dict:
         t0, c0 = time.perf_counter(), time.thread_time()
-        for _ in range(n):
+        for _ in range(int(request["n"])):
             train_step()
-        wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
-        print(json.dumps({"wall": wall, "cpu": cpu}), flush=True)
+        return {"wall": time.perf_counter() - t0, "cpu": time.thread_time() - c0}
+
+    source = str(Path(pearl_fluid.__file__).parent)
+    serve(timed, out, {"source": source, "first_update": first})
 
 
 # ------------------------------------------------------------------------------------ parent
-def checkout(rev: str) -> tuple[Path, str]:
-    """A detached worktree of ``rev`` under /tmp (reused when it exists); (path, short sha)."""
-    sha = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "--short", f"{rev}^{{commit}}"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout.strip()
-    path = Path(f"/tmp/bench-rev-{sha}")
-    if not (path / "pearl_fluid").is_dir():
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
-            check=True,
-            capture_output=True,
-        )
-    return path, sha
-
-
 class Side:
     """One worker process running the learner of the source tree at ``root``."""
 
     def __init__(
         self, name: str, root: Path, sizes: dict, seed: int, compile_update: bool = False
     ) -> None:
+        from revisions import Worker
+
         self.name = name
-        env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(sizes)]
-        self.proc = subprocess.Popen(
-            [*cmd, "--seed", str(seed), *(["--compile"] if compile_update else [])],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            text=True,
-            env=env,
-            cwd="/tmp",
-        )
-        hello = json.loads(self.proc.stdout.readline())
-        self.source = hello["source"]
-        self.first_update = float(hello["first_update"])
+        args = ["--worker", json.dumps(sizes), "--seed", str(seed)]
+        self.proc = Worker(__file__, root, [*args, *(["--compile"] if compile_update else [])])
+        self.source = self.proc.hello["source"]
+        self.first_update = float(self.proc.hello["first_update"])
         if Path(self.source).resolve() != (root / "pearl_fluid").resolve():
             raise RuntimeError(f"{name}: worker imported {self.source}, not {root}/pearl_fluid")
         self.wall: list[float] = []
         self.cpu: list[float] = []
 
     def block(self, n: int) -> None:
-        self.proc.stdin.write(json.dumps({"n": n}) + "\n")
-        self.proc.stdin.flush()
-        out = json.loads(self.proc.stdout.readline())
+        out = self.proc.call({"n": n})
         self.wall.append(n / out["wall"])
         self.cpu.append(n / max(out["cpu"], 1e-9))
 
     def close(self) -> None:
-        self.proc.stdin.write("\n")
-        self.proc.stdin.flush()
-        self.proc.wait(timeout=60)
+        self.proc.close()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -232,9 +201,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.quick:
         args.rounds, args.block = 6, 20
     import numpy as np
+    from revisions import checkout, short_rev
 
     sizes = preset_sizes()
-    rev_root, sha = checkout(args.rev)
+    rev_root, sha = checkout(args.rev), short_rev(args.rev)
     sides = [
         Side(
             "working tree" + (" (compiled)" if args.compile else ""),

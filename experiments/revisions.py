@@ -119,8 +119,9 @@ def take_stdout():
     return out
 
 
-def serve(handler, out) -> None:
-    """Worker side: greet, then answer each JSON request line with ``handler(request)``."""
-    out.write(json.dumps({"pid": os.getpid()}) + "\n")
+def serve(handler, out, hello: dict[str, Any] | None = None) -> None:
+    """Worker side: greet (``{"pid": ..., **hello}``), then answer each JSON request line with
+    ``handler(request)`` until stdin closes."""
+    out.write(json.dumps({"pid": os.getpid(), **(hello or {})}) + "\n")
     for line in sys.stdin:
         out.write(json.dumps(handler(json.loads(line))) + "\n")
