@@ -6,7 +6,7 @@
 # $OUT_DIR/summary.md, each step's full output to $OUT_DIR/<step>.log.
 #
 #   experiments/gpu_check.sh                 # uses .venv/bin/python (make setup with a CUDA torch)
-#   PYTHON=python OUT_DIR=/tmp/gpu experiments/gpu_check.sh
+#   PYTHON=python OUT_DIR=outputs/gpu experiments/gpu_check.sh
 set -uo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-.venv/bin/python}

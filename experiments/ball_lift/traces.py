@@ -32,7 +32,7 @@ the traced episode). Written to ``--out-dir`` (default ``docs/figures/results``)
 
 Usage (the figure in docs/results_history.md)::
 
-    python experiments/ball_lift/traces.py /work/runs/ball_lift_cpu_{pearl,sac,sac_oracle}_s0
+    python experiments/ball_lift/traces.py <runs>/ball_lift_cpu_{pearl,sac,sac_oracle}_s0
 
 Single-threaded (the runs' own ``sim`` settings: one Taichi thread), bitwise reproducible on
 one CPU.

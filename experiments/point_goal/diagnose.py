@@ -18,8 +18,8 @@ prints, for k = 1..K trajectories of context:
 
 Usage (2-core CPU; 10-20 s for an 80 + 20 task checkpoint)::
 
-    OMP_NUM_THREADS=1 .venv/bin/python experiments/point_goal/diagnose.py /tmp/pg/pearl \
-        --oracle /tmp/pg/sac_oracle
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/point_goal/diagnose.py outputs/pg/pearl \
+        --oracle outputs/pg/sac_oracle
 """
 
 from __future__ import annotations

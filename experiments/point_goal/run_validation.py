@@ -20,7 +20,7 @@ Existing run directories (with ``summary.json``) are reused, so a second call on
 Usage (2-core CPU; a training run of the default experiment takes 3-6 min)::
 
     OMP_NUM_THREADS=1 .venv/bin/python experiments/point_goal/run_validation.py \
-        --root /tmp/pg_val --pearl-seeds 0 1 2 --baseline-seeds 0 1 \
+        --root outputs/pg_val --pearl-seeds 0 1 2 --baseline-seeds 0 1 \
         --figures docs/figures/train
 """
 
@@ -124,7 +124,7 @@ def exploration_trajectories(run_dir: Path, eval_seed: int, k: int) -> int:
 def main() -> None:
     """Train, meta-test, print the table (and draw the figures)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--root", type=Path, default=Path("/tmp/pg_val"), help="run directories")
+    p.add_argument("--root", type=Path, default=Path("outputs/pg_val"), help="run directories")
     p.add_argument("--pearl-seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--baseline-seeds", type=int, nargs="+", default=[0, 1])
     p.add_argument("--eval-seeds", type=int, nargs="+", default=[0, 1, 2])
