@@ -8,21 +8,24 @@ jelly; a two-way coupled rigid ball (implicit grid coupling that conserves fluid
 momentum); a kinematic tube that is an obstacle and drives a jet emitter with
 Ornstein-Uhlenbeck turbulence; per-side open / wall / sticky / bounce boundaries.
 
-Time step: fixed at construction, ``dt = cfl * dx / (max_sound_speed + max_speed)`` (the
-acoustic and velocity CFL limits together). A particle that moves more than one cell in a
-substep, or any non-finite value, flags its environment, which is then frozen until
-``reset_env`` (or ``clear``) while the others go on.
+Time step: ``dt = cfl * dx / (max_sound_speed + max_speed)`` (the acoustic and velocity CFL
+limits together, for the compiled maxima) with ``time_step="fixed"``; with ``"adaptive"`` each
+environment sizes its own substeps at every ``run`` from its own wave speed and speed bound
+(``step_bounds``), never below ``dt``. A particle that moves more than one cell in a substep,
+or any non-finite value, flags its environment, which is then frozen until ``reset_env`` (or
+``clear``) while the others go on.
 
 Batching: every field has a leading environment axis; all environments advance in the same
-kernel launches (one launch per substep); per-environment parameters are field entries, so
-``set_params`` never recompiles.
+kernel launches (on one CPU thread one launch per run, ``run_fused``; otherwise one per
+substep); per-environment parameters are field entries, so ``set_params`` never recompiles.
 
 Snapshots (snapshot.py): ``get_state(env)`` / ``set_state(env, state)`` save and restore one
 environment exactly, and ``copy_env(src, dst)`` clones one into another inside the device, so
 a planner branches the real environment into the other envs of one batched solver.
 
-Determinism: the turbulence uses a counter-based hash of each environment's own seed, and the
-removal of particles is sorted, so with one CPU thread a run is bitwise reproducible and an
+Determinism: the turbulence uses a counter-based hash of each environment's own seed, the
+removal of particles is sorted and Taichi runs without fast math (``init_taichi``), so with one
+CPU thread a run is bitwise reproducible and an
 environment gives the same result alone or in a batch. With several threads the atomic adds
 of P2G sum in a varying order: results agree to rounding level.
 """
@@ -76,7 +79,9 @@ class Solver(Stages, Readers, Snapshots):
             default). Validated before anything is allocated.
 
     Attributes:
-        dt: the fixed substep in s.
+        dt: the substep sized for the compiled maxima, in s (every substep with fixed steps,
+            the shortest with adaptive ones).
+        last_substeps: (E,) substeps each env took in the last ``run``.
         time: seconds simulated by ``run`` / ``substep`` so far.
         n_envs: number of environments.
     """
@@ -437,7 +442,7 @@ class Solver(Stages, Readers, Snapshots):
         add in ``duration``, capped at ``max_speed``. So ``dt_e >= dt``; a particle that still
         outruns the bound is caught by the CFL fault of every substep.
         """
-        self._upload()
+        self._upload_params()
         u = np.zeros(self.E, dtype=np.float32)
         self._k_speed_bounds(u)
         prm = self._prm_np.astype(np.float64)
@@ -464,20 +469,15 @@ class Solver(Stages, Readers, Snapshots):
         self.finish_kernel()
         return n
 
-    def _upload(self) -> None:
-        """Host-side parameter and control changes to the device (when there are any)."""
+    def _upload_params(self) -> None:
+        """Host-side parameter changes to the device (when there are any)."""
         if self._dirty:
             self.prm.from_numpy(self._prm_np)
             self._dirty = False
-        if self._ctrl_dirty:
-            self.tube_ctrl.from_numpy(self._ctrl)
-            self._ctrl_dirty = False
 
     def _start(self, mask: np.ndarray) -> None:
         """Select the run's envs; the commanded controls travel with the same launch."""
-        if self._dirty:
-            self.prm.from_numpy(self._prm_np)
-            self._dirty = False
+        self._upload_params()
         self._k_begin_run(mask, self._ctrl, int(self._ctrl_dirty))
         self._ctrl_dirty = False
 
@@ -570,12 +570,10 @@ class Solver(Stages, Readers, Snapshots):
                 amp = self.prm[e, P_TURB_A]
                 jet = self.prm[e, P_JET] * (1.0 + amp * (ti.abs(self.ou[e][0]) + 2.0))
                 u = ti.max(u, self.emit_vel[e].norm() + jet)
-            self.v_bound[e] = u
+            out[e] = u
         for e, i in ti.ndrange(self.E, self.P):
             if i < self.n_part[e]:
-                ti.atomic_max(self.v_bound[e], self.v[e, i].norm())
-        for e in range(self.E):
-            out[e] = self.v_bound[e]
+                ti.atomic_max(out[e], self.v[e, i].norm())
 
 
 def _fuse_substeps(mode: str) -> bool:

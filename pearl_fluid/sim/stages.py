@@ -1,7 +1,8 @@
 """The stages of one MLS-MPM substep, as ``ti.func`` methods of the solver's field container.
 
 ``Stages`` owns every Taichi field (each with an environment axis) and the bodies of the
-substep stages; ``Solver.substep`` composes them, in order, into one kernel launch:
+substep stages; ``substep_body`` composes them, in order, into one substep, which
+``substep_kernel`` launches once per substep and ``run_fused`` loops over in one launch:
 
 1. ``env_begin``   per env: tube kinematics, emitter (OU turbulence, new particles), ball gravity
 2. ``clear_grid``  per node
@@ -125,7 +126,6 @@ class Stages:
         self.dt_e = ti.field(f32, E)  # substep of env e, s
         self.n_sub = ti.field(i32, E)  # substeps env e takes in this run
         self.sub_i = ti.field(i32, ())  # substeps of this run taken so far
-        self.v_bound = ti.field(f32, E)  # speed bound of env e at the run's start, m/s
         # ---- ball ----
         self.ball_on = ti.field(i32, E)
         self.ball_fixed = ti.field(i32, E)
