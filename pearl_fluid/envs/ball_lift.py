@@ -58,7 +58,10 @@ resting ball and its target, so a ball on the net earns no height reward; None =
 ``d_max = max(c* - f - r, H - r - c*)``, the largest reachable height error, f =
 ``ball_floor``); ``n_v = (e - 1) / tol_v^2`` with tol_v = ``reward_speed_tolerance`` (default
 None = the seed's ``v_max = max(jet_speed, sqrt(2 g (H - 2 r)))``). Both terms are in
-``info``.
+``info``. With ``reward_shaping_weight`` w_s > 0 the reward also carries
+``F = Phi(s') - Phi(s)``, ``Phi = w_s max(0, 1 - |c - c*| / H)``, with Phi = 0 after an exit
+or a non-finite state (so leaving the box costs the potential held): a policy-invariant
+shaping term whose sum over an episode is Phi(last) - Phi(first), in ``info["reward_shaping"]``.
 
 | termination | condition |
 |---|---|
@@ -67,9 +70,9 @@ None = the seed's ``v_max = max(jet_speed, sqrt(2 g (H - 2 r)))``). Both terms a
 | ``terminated`` | the simulation went non-finite (``info["nonfinite"]``, reward 0) |
 
 ``info``: ``ball_height`` (m), ``target_height`` (m), ``reward_height``, ``reward_velocity``,
-``nonfinite`` (bool), ``ball_left_box`` (bool), ``clipped_actions`` (int), ``time`` (s into
-the episode), ``particles`` (active count), ``dropped_particles`` (emissions lost to a full
-pool, cumulative).
+``reward_shaping`` (0 at reset), ``nonfinite`` (bool), ``ball_left_box`` (bool),
+``clipped_actions`` (int), ``time`` (s into the episode), ``particles`` (active count),
+``dropped_particles`` (emissions lost to a full pool, cumulative).
 
 Reset: the tube stands at the centre +- ``tube_start_spread``, upright and still; the ball
 rests near the top (``ball_start_gap`` below it) above the tube +- ``ball_start_spread``; then
@@ -177,6 +180,7 @@ class BallLift(gym.Env):
         self.sim.reset_scene(0, self.np_random)
         self.sim.warmup([0])
         obs = self.sim.observe()
+        self.sim.start_shaping(obs, [0])
         self._last, self._last_reward, self._done = obs, 0.0, bool(obs["nonfinite"][0])
         return single_obs(obs, 0), step_info(obs, 0, self.sim, 0)
 
@@ -188,6 +192,7 @@ class BallLift(gym.Env):
         self.clipped_action_count += n_clipped
         self.sim.run(a[None, :], [0])
         obs = self.sim.observe()
+        self.sim.add_shaping(obs, [0])
         terminated = bool(obs["nonfinite"][0] or obs["ball_left_box"][0])
         truncated = bool(self.sim.steps[0] >= self.config.max_episode_steps) and not terminated
         self._done = terminated or truncated

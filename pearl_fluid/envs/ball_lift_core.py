@@ -90,6 +90,8 @@ class BallLiftSim:
         self.target = np.zeros(self.num_envs)
         self.radius = np.zeros(self.num_envs)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)  # env steps in this episode
+        # Shaping potential Phi of each env's last observation in its episode (0 when off).
+        self.potential = np.zeros(self.num_envs)
         self.field_density = float(solver_cfg.density)
         floor = config.ball_floor
         self.ball_floor = float(solver_cfg.tube_length + 0.03 if floor is None else floor)  # m
@@ -181,6 +183,7 @@ class BallLiftSim:
         (``task/<name>``), all NumPy arrays."""
         out = self.solver.get_state(e)
         out["sim/steps"] = np.asarray(self.steps[e], dtype=np.int64)
+        out["sim/potential"] = np.asarray(self.potential[e], dtype=np.float64)
         for key, value in self.tasks[e].items():
             out[f"task/{key}"] = np.asarray(value)
         return out
@@ -199,11 +202,14 @@ class BallLiftSim:
         self.apply_task(e, task)
         self.solver.set_state(e, solver_state)
         self.steps[e] = int(np.asarray(state["sim/steps"]))
+        # Snapshots written before shaping existed carry no potential: theirs was 0.
+        self.potential[e] = float(np.asarray(state.get("sim/potential", 0.0)))
         self._last_read = None
 
     def _copy_host(self, src: int, dst: int) -> None:
         self.tasks[dst] = dict(self.tasks[src])
-        for arr in (self.accel_limits, self.n_c, self.n_v, self.target, self.radius, self.steps):
+        host = (self.accel_limits, self.n_c, self.n_v, self.target, self.radius, self.steps)
+        for arr in (*host, self.potential):
             arr[dst] = arr[src]
         self._last_read = None
 
@@ -249,6 +255,7 @@ class BallLiftSim:
         Returns:
             dict with ``state`` (E, 11) float32, ``field`` (E, 3, H, W) float32 or None,
             ``height`` (E,), ``reward`` (E,), ``reward_height`` (E,), ``reward_velocity`` (E,),
+            ``potential`` (E,) (the shaping potential Phi; ``reward`` is without shaping),
             ``nonfinite`` (E,) bool, ``ball_left_box`` (E,) bool (the centre is outside the
             box: it left through an open side; its reward is 0), ``balls``, ``tubes`` (the
             solver's dicts), ``particles`` (E,) active particle counts, ``dropped`` (E,)
@@ -299,6 +306,9 @@ class BallLiftSim:
         no_reward = nonfinite | left
         r_h = np.where(no_reward, 0.0, np.nan_to_num(r_h))
         r_v = np.where(no_reward, 0.0, np.nan_to_num(r_v))
+        error = np.abs(np.nan_to_num(pos[:, 1]) - self.target) / H
+        potential = cfg.reward_shaping_weight * np.clip(1.0 - error, 0.0, 1.0)
+        potential = np.where(no_reward, 0.0, potential)
         field_obs = self.sample_field() if cfg.observe_field and with_field else None
         self._last_read = (balls, tubes)
         self.timing["observe"] += time.perf_counter() - t0
@@ -309,6 +319,7 @@ class BallLiftSim:
             "reward": r_h + r_v,
             "reward_height": r_h,
             "reward_velocity": r_v,
+            "potential": potential,
             "nonfinite": nonfinite,
             "ball_left_box": left,
             "balls": balls,
@@ -316,6 +327,21 @@ class BallLiftSim:
             "particles": read["particles"],
             "dropped": read["dropped"],
         }
+
+    def start_shaping(self, obs: Mapping[str, Any], envs: Sequence[int]) -> None:
+        """Record the potential of the first observation of the episodes of ``envs``."""
+        idx = list(envs)
+        self.potential[idx] = obs["potential"][idx]
+
+    def add_shaping(self, obs: dict[str, Any], envs: Sequence[int]) -> None:
+        """Add the shaping term F = Phi(s') - Phi(s) of the envs that stepped to
+        ``obs["reward"]`` and store it as ``obs["reward_shaping"]`` (0 for the others)."""
+        idx = list(envs)
+        shaping = np.zeros(self.num_envs)
+        shaping[idx] = obs["potential"][idx] - self.potential[idx]
+        self.potential[idx] = obs["potential"][idx]
+        obs["reward"] = obs["reward"] + shaping
+        obs["reward_shaping"] = shaping
 
     def sample_field(self) -> np.ndarray:
         """Normalized velocity field (E, 3, H, W) float32: vx, vy / max_speed in [-1, 1] and
@@ -386,6 +412,7 @@ def step_info(obs: Mapping[str, Any], e: int, sim: BallLiftSim, clipped: int) ->
         "target_height": float(sim.target[e]),
         "reward_height": float(obs["reward_height"][e]),
         "reward_velocity": float(obs["reward_velocity"][e]),
+        "reward_shaping": float(obs["reward_shaping"][e]) if "reward_shaping" in obs else 0.0,
         "nonfinite": bool(obs["nonfinite"][e]),
         "ball_left_box": bool(obs["ball_left_box"][e]),
         "clipped_actions": int(clipped),

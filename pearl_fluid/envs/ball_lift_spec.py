@@ -70,6 +70,14 @@ class BallLiftConfig:
         reward_speed_tolerance: ball speed in m/s (|v| with the rim speed omega r) at which
             the velocity term reaches 0 (n_v = (e - 1) / tol^2). None (default) = the seed's
             choice, the faster of the jet and a fall across the box.
+        reward_shaping_weight: w_s of a potential-based height shaping term added to the
+            reward, F = Phi(s') - Phi(s) with Phi = w_s max(0, 1 - |c - c*| / H) (Phi = 0 once
+            the ball has left the box or the state is non-finite). It pays every step the
+            ball climbs toward its target, where the height term is flat zero beyond the
+            tolerance; being a difference of potentials it leaves the optimal policies of the
+            undiscounted task unchanged (Ng, Harada and Russell 1999), and an episode's terms
+            sum to Phi(last) - Phi(first), so a return moves by at most w_s
+            (``info["reward_shaping"]`` holds each term). 0 (default) = off.
         velocity_scale: speed in m/s that maps to 1 in the state vector.
         omega_scale: ball angular speed in rad/s that maps to 1 in the state vector.
         warmup_time: at reset, simulated time in s with the ball held fixed, so the episode
@@ -107,6 +115,7 @@ class BallLiftConfig:
     reward_weight_velocity: float = 1.0
     reward_height_tolerance: float | None = 0.1
     reward_speed_tolerance: float | None = None
+    reward_shaping_weight: float = 0.0
     velocity_scale: float = 4.0
     omega_scale: float = 20.0
     warmup_time: float = 0.2
@@ -129,6 +138,7 @@ class BallLiftConfig:
         for name in (
             "reward_weight_height",
             "reward_weight_velocity",
+            "reward_shaping_weight",
             "warmup_time",
             "tube_start_spread",
             "ball_start_spread",

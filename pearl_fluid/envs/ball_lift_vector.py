@@ -65,6 +65,7 @@ class BallLiftVectorEnv(BatchedEnv):
             self.sim.reset_scene(e, self._rng(e, s))
         self.sim.warmup(envs)
         obs = self.sim.observe()
+        self.sim.start_shaping(obs, envs)
         for e in envs:
             self._needs_reset[e] = bool(obs["nonfinite"][e])
             self._last_reward[e] = 0.0
@@ -106,6 +107,7 @@ class BallLiftVectorEnv(BatchedEnv):
         envs = list(range(self.num_envs))
         self.sim.run(clipped, envs)
         obs = self.sim.observe()
+        self.sim.add_shaping(obs, envs)
         terminated = obs["nonfinite"] | obs["ball_left_box"]
         truncated = (self.sim.steps >= self.config.max_episode_steps) & ~terminated
         self._needs_reset |= terminated | truncated

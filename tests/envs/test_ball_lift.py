@@ -261,3 +261,71 @@ def test_time_step_is_the_envs_setting(env) -> None:
         make_config({"time_step": "variable"})
     with pytest.raises(ValueError, match="time_step"):
         make_config({"solver": {"time_step": "fixed"}})
+
+
+@pytest.fixture
+def shaped_env(env):
+    """The shared env with ``reward_shaping_weight = 5`` for one test (restored after)."""
+    import dataclasses
+
+    plain = env.sim.config
+    env.sim.config = env.config = dataclasses.replace(plain, reward_shaping_weight=5.0)
+    yield env
+    env.sim.config = env.config = plain
+
+
+def _potential(env, height: float) -> float:
+    H = env.sim.domain[1]
+    return 5.0 * max(0.0, 1.0 - abs(height - env.sim.target[0]) / H)
+
+
+def test_shaping_is_a_difference_of_potentials(shaped_env) -> None:
+    """F = Phi(s') - Phi(s) on top of the task reward; an episode's terms telescope."""
+    env = shaped_env
+    _, info = env.reset(seed=3)
+    assert info["reward_shaping"] == 0.0
+    first = last = _potential(env, info["ball_height"])
+    total, done = 0.0, False
+    while not done:
+        _, r, term, trunc, info = env.step(np.array([0.5, -0.2]))
+        phi = _potential(env, info["ball_height"])
+        assert info["reward_shaping"] == pytest.approx(phi - last, abs=1e-9)
+        assert r == pytest.approx(
+            info["reward_height"] + info["reward_velocity"] + info["reward_shaping"], abs=1e-12
+        )
+        total, last, done = total + info["reward_shaping"], phi, term or trunc
+    assert total == pytest.approx(last - first, abs=1e-9)
+    assert abs(total) <= 5.0
+
+
+def test_leaving_the_box_costs_the_potential(shaped_env) -> None:
+    env = shaped_env
+    _, info = env.reset(seed=0)
+    env.sim.solver.set_ball_state(0, (0.98, 0.6), (4.0, 0.0))
+    held = env.sim.potential[0]
+    assert held == pytest.approx(_potential(env, info["ball_height"]))
+    _, r, term, _, info = env.step(np.zeros(2))
+    assert term and info["ball_left_box"]
+    assert r == pytest.approx(-held) and held > 0
+
+
+def test_shaping_off_leaves_the_reward_alone(env) -> None:
+    env.reset(seed=1)
+    _, r, _, _, info = env.step(np.array([0.3, 0.3]))
+    assert info["reward_shaping"] == 0.0
+    assert r == info["reward_height"] + info["reward_velocity"]
+
+
+def test_snapshot_carries_the_potential(shaped_env) -> None:
+    env = shaped_env
+    env.reset(seed=2)
+    env.step(np.zeros(2))
+    state = env.sim.get_state(0)
+    phi = float(state["sim/potential"])
+    assert phi == env.sim.potential[0] and phi > 0
+    env.sim.potential[0] = -1.0
+    env.sim.set_state(0, state)
+    assert env.sim.potential[0] == phi
+    del state["sim/potential"]  # a snapshot made before the shaping term existed
+    env.sim.set_state(0, state)
+    assert env.sim.potential[0] == 0.0

@@ -114,3 +114,37 @@ def test_copy_env_and_snapshots_carry_task_and_steps(venv) -> None:
     np.testing.assert_array_equal(obs["state"][0], obs["state"][1])
     with pytest.raises(ValueError, match="sim/steps"):
         sim.set_state(0, {k: v for k, v in state.items() if k != "sim/steps"})
+
+
+def test_shaping_per_env_and_reset_env_keeps_the_others(venv) -> None:
+    """Each env's shaping term is its own potential difference; resetting one env restarts
+    only its potential, and ``copy_env`` carries it."""
+    import dataclasses
+
+    plain = venv.sim.config
+    venv.sim.config = venv.config = dataclasses.replace(plain, reward_shaping_weight=2.0)
+    try:
+        sim, H = venv.sim, venv.sim.domain[1]
+        _, infos = venv.reset(seed=[4, 5, 6])
+
+        def phi(info):
+            return 2.0 * max(0.0, 1.0 - abs(info["ball_height"] - info["target_height"]) / H)
+
+        last = [phi(i) for i in infos]
+        _, rew, _, _, infos = venv.step(np.full((3, 2), 0.4))
+        for e in range(3):
+            assert infos[e]["reward_shaping"] == pytest.approx(phi(infos[e]) - last[e], abs=1e-9)
+            assert rew[e] == pytest.approx(
+                infos[e]["reward_height"]
+                + infos[e]["reward_velocity"]
+                + infos[e]["reward_shaping"],
+                abs=1e-12,
+            )
+        held = sim.potential.copy()
+        _, info1 = venv.reset_env(1, seed=9)
+        assert sim.potential[0] == held[0] and sim.potential[2] == held[2]
+        assert sim.potential[1] == pytest.approx(phi(info1))
+        sim.copy_env(0, 2)
+        assert sim.potential[2] == sim.potential[0]
+    finally:
+        venv.sim.config = venv.config = plain
