@@ -7,11 +7,13 @@ initialised by entry points and test fixtures, never at import time.
 
 Public names: ``SolverConfig``, ``Solver``, ``MATERIALS`` (material name -> code),
 ``BOUNDARIES`` (boundary kind -> code), ``PARAMS`` (per-environment parameter -> unit),
-``init_taichi`` (the one Taichi initialisation of the project) and ``ensure_taichi``.
+``init_taichi`` (the one Taichi initialisation of the project; ``Solver`` raises without it),
+``taichi_ready``, ``require_taichi`` and ``ensure_taichi`` (init unless a runtime exists, for
+command functions also called in-process).
 """
 
 from .config import BOUNDARIES, MATERIALS, PARAMS, SolverConfig
-from .runtime import ensure_taichi, init_taichi, taichi_ready
+from .runtime import ensure_taichi, init_taichi, require_taichi, taichi_ready
 from .solver import Solver
 
 __all__ = [
@@ -22,5 +24,6 @@ __all__ = [
     "SolverConfig",
     "ensure_taichi",
     "init_taichi",
+    "require_taichi",
     "taichi_ready",
 ]

@@ -82,8 +82,10 @@ class SolverConfig:
         tangential_coupling, tube_max_accel, tube_max_alpha, tube_max_speed, tube_max_omega,
         tube_x_limits, tube_angle_limit: defaults of the per-environment parameters of the
             same name (see ``PARAMS``); ``tube_x_limits=None`` means 15 % to 85 % of the width.
-        arch: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``; used when the solver has
-            to initialise Taichi itself.
+        arch: the backend this solver expects: ``"auto"`` (default) takes whichever Taichi
+            runs, ``"cpu"`` or ``"cuda"`` must be the running one (``Solver`` raises
+            otherwise; ``init_taichi`` chooses it). ``validate``'s memory estimate assumes the CPU
+            unless ``"cuda"``.
         seed: base seed; environment e gets turbulence seed ``seed + e`` unless set.
     """
 

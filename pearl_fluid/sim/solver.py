@@ -40,7 +40,7 @@ import taichi as ti
 from .config import MATERIALS, SolverConfig, lame, validate_param
 from .emitter import axis
 from .readers import Readers
-from .runtime import ensure_taichi
+from .runtime import require_taichi
 from .snapshot import Snapshots
 from .stages import (
     N_PRM,
@@ -67,16 +67,24 @@ from .stages import (
     Stages,
 )
 
-__all__ = ["Solver", "ensure_taichi"]
+__all__ = ["Solver"]
 
 
 @ti.data_oriented
 class Solver(Stages, Readers, Snapshots):
     """A batch of ``n_envs`` independent 2D fluid-rigid simulations.
 
+    Taichi must be initialised first (``pearl_fluid.sim.runtime.init_taichi``); the solver
+    never starts it by itself, so its backend and threads are always the caller's choice.
+
     Args:
         config: compile-time shape and default physics (``SolverConfig()`` = BallLift CPU
             default). Validated before anything is allocated.
+
+    Raises:
+        ValueError, TypeError: a bad config, naming the field (checked before Taichi is).
+        RuntimeError: Taichi is not initialised (the message says to call ``init_taichi``),
+            or it runs on another backend than ``config.arch``.
 
     Attributes:
         dt: the substep sized for the compiled maxima, in s (every substep with fixed steps,
@@ -91,7 +99,7 @@ class Solver(Stages, Readers, Snapshots):
         if not isinstance(cfg, SolverConfig):
             raise TypeError(f"config must be a SolverConfig, got {type(cfg).__name__}")
         cfg.validate()
-        ensure_taichi(cfg.arch, cfg.seed)
+        require_taichi(cfg.arch)
         super().__init__(cfg)
         self.n_envs = cfg.n_envs
         self.time = 0.0
