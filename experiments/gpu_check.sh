@@ -41,11 +41,10 @@ step() {  # step NAME LIMIT_S COMMAND...
 # Taichi falls back to the CPU when it finds no CUDA: the solver benchmarks would then time the
 # CPU under a CUDA label, so they run only once this step has seen the CUDA backend itself.
 step taichi_cuda 40 "$PYTHON" -c "
-import taichi as ti
-ti.init(arch=ti.cuda, log_level=ti.ERROR)
-arch = ti.lang.impl.current_cfg().arch
-print('taichi arch', arch)
-raise SystemExit(0 if arch == ti.cuda else 1)"
+from pearl_fluid.sim.runtime import init_taichi, taichi_arch
+init_taichi('cuda')
+print('taichi arch', taichi_arch())
+raise SystemExit(0 if taichi_arch() == 'cuda' else 1)"
 taichi_rc=$?
 step cuda_tests 90 "$PYTHON" -m pytest -m gpu -q -p no:cacheprovider
 if [ "$taichi_rc" = 0 ]; then

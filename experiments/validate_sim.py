@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> list[tuple[str, ...]]:
     import sim_validation.scenes
 
     import pearl_fluid.sim
-    from pearl_fluid.sim import init_taichi, taichi_ready
+    from pearl_fluid.sim import init_taichi
 
     # the solver's last commit when the run starts (others may commit while it runs)
     solver_commit = subprocess.run(
@@ -80,8 +80,7 @@ def main(argv: list[str] | None = None) -> list[tuple[str, ...]]:
         capture_output=True,
         text=True,
     ).stdout.strip()
-    if not taichi_ready():
-        init_taichi("cpu", threads=args.threads)
+    init_taichi("cpu", threads=args.threads)
     sim_validation.scenes.TIME_STEP = args.time_step
     start = time.perf_counter()
     if args.coarse:  # exactly the tests' scenes

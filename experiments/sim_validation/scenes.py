@@ -21,7 +21,7 @@ TIME_STEP = "fixed"
 
 
 def cpu_solver(**config: object) -> Solver:
-    """A Solver on the CPU (Taichi initialised here only when no runtime exists yet).
+    """A Solver on the CPU; Taichi must run on the CPU already (``init_taichi("cpu")``).
 
     Scenes without a moving tube zero the jet and tube-speed defaults, whose allowed ranges
     scale with ``max_speed``.
