@@ -78,3 +78,61 @@ def test_train_modules_import_one_way() -> None:
     assert "pearl_fluid.train.meta_train" not in imports["meta_test"]
     for name in ("run", "rollout", "factories", "logging", "checkpoint", "plots"):
         assert not {"pearl_fluid.train.meta_train", "pearl_fluid.train.meta_test"} & imports[name]
+
+
+def _layer_imports() -> dict[str, set[str]]:
+    """Top-level layer (``sim``, ``envs``, ..., ``cli``) -> the layers and third-party
+    packages its files import (relative imports resolved; a layer's own name left out)."""
+    import ast
+
+    root = Path(pearl_fluid.__file__).parent
+    layers: dict[str, set[str]] = {}
+    for path in root.rglob("*.py"):
+        parts = path.relative_to(root).with_suffix("").parts
+        if parts == ("__init__",):
+            continue
+        layer = parts[0]
+        found = layers.setdefault(layer, set())
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                package = parts[: len(parts) - node.level]  # the package the dots name
+                name = ".".join(("pearl_fluid", *package, *(node.module or "").split(".")))
+                modules = [name.rstrip(".")]
+            elif isinstance(node, ast.ImportFrom):
+                modules = [node.module or ""]
+            elif isinstance(node, ast.Import):
+                modules = [a.name for a in node.names]
+            else:
+                continue
+            for module in modules:
+                head = module.split(".")
+                target = head[1] if head[0] == "pearl_fluid" and len(head) > 1 else head[0]
+                found.add(target)
+        found.discard(layer)
+    return layers
+
+
+#: The package layers each lower layer may import; ``config``, ``train``, ``cli`` and
+#: ``commands`` sit above them all.
+LOWER_LAYERS = {
+    "sim": set(),
+    "envs": {"sim"},
+    "tasks": {"sim", "envs"},
+    "nets": set(),
+    "data": set(),
+    "algos": {"nets", "data"},
+}
+
+
+def test_layers_import_one_way() -> None:
+    """sim <- envs <- tasks, and nets / data <- algos, all below train <- cli; the learning
+    half never imports the simulator's (docs/index.md, "Architecture", draws this graph)."""
+    layers = _layer_imports()
+    package = set(layers)
+    for layer, allowed in LOWER_LAYERS.items():
+        wrong = (layers[layer] & package) - allowed
+        assert not wrong, f"{layer} imports {sorted(wrong)}; allowed {sorted(allowed)}"
+    assert "torch" not in layers["sim"], "sim imports torch"
+    for layer in ("nets", "data", "algos"):
+        assert not {"taichi", "gymnasium"} & layers[layer], f"{layer} imports the simulator side"
+    assert not {"cli", "commands"} & (layers["train"] | layers["config"])
