@@ -1,7 +1,9 @@
 """Shared fixtures: a session-wide Taichi runtime on the CPU and deterministic seeding.
 
 Taichi is initialised lazily by the ``taichi_cpu`` fixture, once per test session (never at
-import): tests that need kernels request it, the rest of the suite never starts a runtime.
+import): tests that need kernels request it, the rest of the suite never starts a runtime. A
+test that builds a solver (or a BallLift env) without it fails when run alone: the solver
+raises instead of starting Taichi itself. Subprocess scripts call ``init_taichi`` first.
 GPU tests carry ``@pytest.mark.gpu`` and are skipped when no CUDA device is present.
 """
 

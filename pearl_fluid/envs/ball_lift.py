@@ -129,7 +129,8 @@ class BallLift(gym.Env):
             steps: scratch clones for a planner (``pearl_fluid.envs.mpc``), which copies the
             real env (env 0) into them with ``sim.copy_env``.
 
-    Taichi must be importable; if it is not initialised yet, the solver initialises it.
+    Taichi must be initialised first (``pearl_fluid.sim.runtime.init_taichi``; the entry points
+    do it from ``sim.*``): the solver raises ``RuntimeError`` otherwise.
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 25}
