@@ -70,7 +70,9 @@ shaping term whose sum over an episode is Phi(last) - Phi(first), in ``info["rew
 | ``terminated`` | the simulation went non-finite (``info["nonfinite"]``, reward 0) |
 
 ``info``: ``ball_height`` (m), ``target_height`` (m), ``reward_height``, ``reward_velocity``,
-``reward_shaping`` (0 at reset), ``nonfinite`` (bool), ``ball_left_box`` (bool),
+``reward_shaping`` (0 at reset), ``reward_seed`` (the reward under the seed's tolerances,
+for reporting), ``within_5cm`` (1.0 when the ball centre is within 5 cm of the target, else
+0.0), ``nonfinite`` (bool), ``ball_left_box`` (bool),
 ``clipped_actions`` (int), ``time`` (s into the episode), ``particles`` (active count),
 ``dropped_particles`` (emissions lost to a full pool, cumulative).
 
@@ -97,6 +99,7 @@ from gymnasium import spaces
 from pearl_fluid.envs.actions import validate_action
 from pearl_fluid.envs.ball_lift_core import (
     DEFAULT_TASK,
+    EPISODE_METRICS,
     STATE_NAMES,
     TASK_KEYS,
     BallLiftConfig,
@@ -134,6 +137,7 @@ class BallLift(gym.Env):
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    episode_metrics = EPISODE_METRICS
 
     def __init__(
         self,

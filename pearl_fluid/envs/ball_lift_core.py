@@ -35,6 +35,7 @@ from pearl_fluid.envs.ball_lift_spec import (
 
 __all__ = [
     "DEFAULT_TASK",
+    "EPISODE_METRICS",
     "STATE_BOUND",
     "STATE_DIM",
     "STATE_NAMES",
@@ -87,6 +88,8 @@ class BallLiftSim:
         self.accel_limits = np.zeros((self.num_envs, 2))  # (m/s^2, rad/s^2) per env
         self.n_c = np.zeros(self.num_envs)
         self.n_v = np.zeros(self.num_envs)
+        # The seed's constants (both tolerances at the seed's choice), for reporting only.
+        self.seed_n = np.zeros((self.num_envs, 2))
         self.target = np.zeros(self.num_envs)
         self.radius = np.zeros(self.num_envs)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)  # env steps in this episode
@@ -152,6 +155,7 @@ class BallLiftSim:
             self.config.reward_height_tolerance,
             self.config.reward_speed_tolerance,
         )
+        self.seed_n[e] = reward_constants(t, self.domain, self.ball_floor)
         self.target[e] = t["target_height"]
         self.radius[e] = r
 
@@ -209,7 +213,7 @@ class BallLiftSim:
     def _copy_host(self, src: int, dst: int) -> None:
         self.tasks[dst] = dict(self.tasks[src])
         host = (self.accel_limits, self.n_c, self.n_v, self.target, self.radius, self.steps)
-        for arr in (*host, self.potential):
+        for arr in (*host, self.seed_n, self.potential):
             arr[dst] = arr[src]
         self._last_read = None
 
@@ -256,6 +260,8 @@ class BallLiftSim:
             dict with ``state`` (E, 11) float32, ``field`` (E, 3, H, W) float32 or None,
             ``height`` (E,), ``reward`` (E,), ``reward_height`` (E,), ``reward_velocity`` (E,),
             ``potential`` (E,) (the shaping potential Phi; ``reward`` is without shaping),
+            ``reward_seed`` (E,) (the reward under the seed's tolerances, for reporting),
+            ``height_error`` (E,) (|c - c*| in m, inf when non-finite),
             ``nonfinite`` (E,) bool, ``ball_left_box`` (E,) bool (the centre is outside the
             box: it left through an open side; its reward is 0), ``balls``, ``tubes`` (the
             solver's dicts), ``particles`` (E,) active particle counts, ``dropped`` (E,)
@@ -306,8 +312,18 @@ class BallLiftSim:
         no_reward = nonfinite | left
         r_h = np.where(no_reward, 0.0, np.nan_to_num(r_h))
         r_v = np.where(no_reward, 0.0, np.nan_to_num(r_v))
-        error = np.abs(np.nan_to_num(pos[:, 1]) - self.target) / H
-        potential = cfg.reward_shaping_weight * np.clip(1.0 - error, 0.0, 1.0)
+        seed_h, seed_v = reward_terms(
+            pos[:, 1],
+            self.target,
+            speed_sq,
+            self.seed_n[:, 0],
+            self.seed_n[:, 1],
+            cfg.reward_weight_height,
+            cfg.reward_weight_velocity,
+        )
+        reward_seed = np.where(no_reward, 0.0, np.nan_to_num(seed_h + seed_v))
+        error = np.where(nonfinite, np.inf, np.abs(np.nan_to_num(pos[:, 1]) - self.target))
+        potential = cfg.reward_shaping_weight * np.clip(1.0 - error / H, 0.0, 1.0)
         potential = np.where(no_reward, 0.0, potential)
         field_obs = self.sample_field() if cfg.observe_field and with_field else None
         self._last_read = (balls, tubes)
@@ -320,6 +336,8 @@ class BallLiftSim:
             "reward_height": r_h,
             "reward_velocity": r_v,
             "potential": potential,
+            "reward_seed": reward_seed,
+            "height_error": error,
             "nonfinite": nonfinite,
             "ball_left_box": left,
             "balls": balls,
@@ -405,6 +423,13 @@ def make_observation_space(config: BallLiftConfig) -> spaces.Dict:
     return spaces.Dict(entries)
 
 
+#: Height error in m under which a step counts as "within 5 cm" of the target.
+WITHIN = 0.05
+#: ``info`` entries summed over each evaluated episode (``BatchedEnv.episode_metrics``): the
+#: steps within 5 cm of the target, and the return under the seed's reward.
+EPISODE_METRICS = ("within_5cm", "reward_seed")
+
+
 def step_info(obs: Mapping[str, Any], e: int, sim: BallLiftSim, clipped: int) -> dict:
     """The ``info`` dict of env ``e`` after a step or reset."""
     return {
@@ -413,6 +438,8 @@ def step_info(obs: Mapping[str, Any], e: int, sim: BallLiftSim, clipped: int) ->
         "reward_height": float(obs["reward_height"][e]),
         "reward_velocity": float(obs["reward_velocity"][e]),
         "reward_shaping": float(obs["reward_shaping"][e]) if "reward_shaping" in obs else 0.0,
+        "reward_seed": float(obs["reward_seed"][e]),
+        "within_5cm": float(obs["height_error"][e] < WITHIN),
         "nonfinite": bool(obs["nonfinite"][e]),
         "ball_left_box": bool(obs["ball_left_box"][e]),
         "clipped_actions": int(clipped),

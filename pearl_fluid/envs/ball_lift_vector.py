@@ -17,6 +17,7 @@ from gymnasium.utils import seeding
 
 from pearl_fluid.envs.actions import validate_batch_actions
 from pearl_fluid.envs.ball_lift_core import (
+    EPISODE_METRICS,
     BallLiftConfig,
     BallLiftSim,
     hud_lines,
@@ -35,6 +36,8 @@ class BallLiftVectorEnv(BatchedEnv):
         tasks: one task mapping per environment (``TaskParams`` of ``ball_lift`` work).
         config: a ``BallLiftConfig`` or mapping of its fields, shared by all environments.
     """
+
+    episode_metrics = EPISODE_METRICS
 
     def __init__(
         self,

@@ -82,6 +82,9 @@ class BatchedEnv:
     num_envs: int
     single_observation_space: spaces.Space
     single_action_space: spaces.Space
+    #: Numeric ``info`` entries an evaluation sums over each episode and reports per task
+    #: (e.g. BallLift's steps within 5 cm of the target); empty = returns only.
+    episode_metrics: tuple[str, ...] = ()
 
     @property
     def observation_space(self) -> spaces.Space:
@@ -162,6 +165,7 @@ class SyncBatchedEnv(BatchedEnv):
         self.num_envs = len(self.envs)
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
+        self.episode_metrics = tuple(getattr(first.unwrapped, "episode_metrics", ()))
         # True once an env's episode ended; cleared by a reset. Stepping a finished env raises.
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
         self._closed = False

@@ -108,7 +108,9 @@ def evaluate_adaptation(
         ``return_by_episode`` (K,), ``return_by_episode_std`` (K,), ``return_prior``,
         ``return_posterior``, ``returns`` (tasks, K), ``protocol``, ``num_exp_traj_eval``,
         ``env_steps``, ``nonfinite``, ``ball_exits`` (trajectories that ended with the ball
-        out of the box), ``frames`` (list, maybe empty).
+        out of the box), ``lengths`` and ``exited`` (tasks, K), ``metrics`` (per entry of
+        the env's ``episode_metrics``, its (tasks, K) per-trajectory sums), ``frames`` (list,
+        maybe empty).
     """
     saved_gen = agent.generator
     eval_gen = torch.Generator(device=agent.device)
@@ -146,6 +148,9 @@ def evaluate_adaptation(
         "env_steps": int(res.env_steps),
         "nonfinite": int(res.nonfinite),
         "ball_exits": int(res.ball_exits),
+        "lengths": res.lengths.tolist(),
+        "exited": res.exited.tolist(),
+        "metrics": {key: value.tolist() for key, value in res.metrics.items()},
         "frames": res.frames,
     }
 

@@ -195,8 +195,15 @@ def meta_test(
         **res,
     }
     out["per_task"] = [
-        {"task_id": t.id, "params": t.as_dict(), "returns": r}
-        for t, r in zip(tasks, res["returns"])
+        {
+            "task_id": t.id,
+            "params": t.as_dict(),
+            "returns": res["returns"][i],
+            "lengths": res["lengths"][i],
+            "exited": res["exited"][i],
+            "metrics": {key: value[i] for key, value in res["metrics"].items()},
+        }
+        for i, t in enumerate(tasks)
     ]
     out["run_dir"] = str(run_dir)
     out["tasks_csv"] = str(write_task_rows(run_dir / "meta_test_tasks.csv", tasks, res["returns"]))

@@ -350,6 +350,9 @@ def _finish(
         **both,
         **summarize_returns(returns[:n_test], int(num_exp)),
         "returns": returns[:n_test].tolist(),
+        "lengths": both["lengths"][:n_test],
+        "exited": both["exited"][:n_test],
+        "metrics": {key: value[:n_test] for key, value in both["metrics"].items()},
         "env_steps": int(both["env_steps"] * n_test / len(returns)),
     }
     final["protocol"] = final["protocol"].replace(

@@ -46,6 +46,8 @@ class Trajectory:
             sides; ``info["ball_left_box"]``).
         dropped_particles: emissions the env's particle pool could not take during the
             episode (``info["dropped_particles"]``; 0 for envs without a pool).
+        metrics: sums over the episode's steps of the env's ``episode_metrics`` info entries
+            (e.g. BallLift's steps within 5 cm of the target); empty when it has none.
         frames: rendered RGB frames (T+1, H, W, 3) when rendering, else empty.
     """
 
@@ -60,6 +62,7 @@ class Trajectory:
     nonfinite: bool = False
     ball_left_box: bool = False
     dropped_particles: int = 0
+    metrics: dict[str, float] = field(default_factory=dict)
     frames: list[np.ndarray] = field(default_factory=list)
 
     @property
@@ -161,6 +164,8 @@ def run_episodes(
     nonfinite = np.zeros(n, dtype=bool)
     left_box = np.zeros(n, dtype=bool)
     dropped = np.zeros(n, dtype=np.int64)  # cumulative per episode, as the env reports it
+    metric_keys = tuple(getattr(env, "episode_metrics", ()))
+    sums = np.zeros((n, len(metric_keys)))
     frames: list[np.ndarray] = []
     if render_env is not None and active[render_env]:
         frames.append(env.render(render_env))
@@ -189,6 +194,8 @@ def run_episodes(
             nonfinite[i] |= bool(infos[i].get("nonfinite", False))
             left_box[i] |= bool(infos[i].get("ball_left_box", False))
             dropped[i] = max(dropped[i], int(infos[i].get("dropped_particles", 0)))
+            for j, key in enumerate(metric_keys):
+                sums[i, j] += float(infos[i][key])
         if render_env is not None and active[render_env]:
             frames.append(env.render(render_env))
         done = terminated | truncated | (t >= budget)
@@ -218,6 +225,7 @@ def run_episodes(
                 nonfinite=bool(nonfinite[i]),
                 ball_left_box=bool(left_box[i]),
                 dropped_particles=int(dropped[i]),
+                metrics={key: float(sums[i, j]) for j, key in enumerate(metric_keys)},
                 frames=frames if i == render_env else [],
             )
         )
@@ -267,6 +275,10 @@ class AdaptationResult:
         ball_exits: number of trajectories that ended with the ball out of the box.
         env_steps: environment steps taken.
         frames: frames of the rendered trajectory (if any).
+        lengths: (num_tasks, K) steps each trajectory lasted.
+        exited: (num_tasks, K) the trajectory ended with the ball out of the box.
+        metrics: per ``env.episode_metrics`` entry, its (num_tasks, K) sums over each
+            trajectory's steps.
     """
 
     returns: np.ndarray
@@ -274,6 +286,9 @@ class AdaptationResult:
     env_steps: int
     frames: list[np.ndarray]
     ball_exits: int = 0
+    lengths: np.ndarray | None = None
+    exited: np.ndarray | None = None
+    metrics: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def adapt(
@@ -310,6 +325,11 @@ def adapt(
     use_z = agent.latent_dim > 0
     use_next = bool(agent.cfg.use_next_obs_in_context)
     returns = np.zeros((len(tasks), num_episodes), dtype=np.float64)
+    lengths = np.zeros((len(tasks), num_episodes), dtype=np.int64)
+    exited = np.zeros((len(tasks), num_episodes), dtype=bool)
+    metrics = {
+        key: np.zeros((len(tasks), num_episodes)) for key in getattr(env, "episode_metrics", ())
+    }
     nonfinite = steps = exits = 0
     frames: list[np.ndarray] = []
     n = env.num_envs
@@ -344,6 +364,10 @@ def adapt(
             for i in range(m):
                 tr = trajs[i]
                 returns[start + i, k] = tr.ret
+                lengths[start + i, k] = len(tr)
+                exited[start + i, k] = tr.ball_left_box
+                for key, total in tr.metrics.items():
+                    metrics[key][start + i, k] = total
                 nonfinite += int(tr.nonfinite)
                 exits += int(tr.ball_left_box)
                 steps += len(tr)
@@ -352,5 +376,12 @@ def adapt(
             if render is not None:
                 frames = trajs[0].frames
     return AdaptationResult(
-        returns=returns, nonfinite=nonfinite, env_steps=steps, frames=frames, ball_exits=exits
+        returns=returns,
+        nonfinite=nonfinite,
+        env_steps=steps,
+        frames=frames,
+        ball_exits=exits,
+        lengths=lengths,
+        exited=exited,
+        metrics=metrics,
     )

@@ -35,6 +35,14 @@ TINY = (
 def test_ball_lift_meta_train_uses_the_frozen_field_autoencoder(taichi_cpu, tmp_path: Path) -> None:
     summary = meta_train(compose([*TINY, f"run_dir={tmp_path / 'run'}"]))
     assert all(math.isfinite(r) for r in summary["meta_test"]["return_by_episode"])
+    # BallLift's episode metrics: steps within 5 cm (at most the steps lasted) and the
+    # return under the seed's reward, per task and trajectory.
+    mt = summary["meta_test"]
+    lengths = np.asarray(mt["lengths"])
+    within = np.asarray(mt["metrics"]["within_5cm"])
+    assert within.shape == lengths.shape == (1, len(mt["return_by_episode"]))
+    assert ((within >= 0) & (within <= lengths)).all()
+    assert (np.asarray(mt["metrics"]["reward_seed"]) <= 11 * lengths).all()
     assert (tmp_path / "run" / "eval_episode.mp4").stat().st_size > 0
     state = ck.load_checkpoint(tmp_path / "run")
     adapter = state["adapter"]

@@ -86,3 +86,34 @@ def test_a_ball_exit_ends_only_its_trajectory_and_is_counted() -> None:
     assert trajs[1].ball_left_box and trajs[1].terminals[-1]
     assert not trajs[0].ball_left_box and not trajs[2].ball_left_box
     env.close()
+
+
+def test_episode_metrics_are_summed_per_trajectory() -> None:
+    """Info entries an env names in ``episode_metrics`` are summed over each trajectory's
+    steps, and ``adapt`` reports them with each trajectory's length and exit flag."""
+    family = PointGoalFamily()
+    tasks = family.sample(2, "train", 0)
+    env = family.make_vector_env(tasks)
+    step = env.step
+
+    def step_with_a_metric(actions):
+        obs, rew, term, trunc, infos = step(actions)
+        return obs, rew, term, trunc, [{**info, "near": 0.5} for info in infos]
+
+    env.step = step_with_a_metric
+    env.episode_metrics = ("near",)
+    agent = PEARLAgent(2, 2, AgentConfig(hidden_sizes=(8,), encoder_hidden_sizes=(8,), seed=0))
+    res = adapt(
+        env,
+        agent,
+        ObsAdapter(env.single_observation_space),
+        tasks,
+        num_episodes=2,
+        num_exp_traj_eval=1,
+        horizon=5,
+        generator=np.random.default_rng(0),
+    )
+    env.close()
+    np.testing.assert_array_equal(res.lengths, np.full((2, 2), 5))
+    assert not res.exited.any()
+    np.testing.assert_allclose(res.metrics["near"], np.full((2, 2), 2.5))
