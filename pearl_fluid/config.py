@@ -20,20 +20,18 @@ Units: times in seconds (s), everything else is a count or dimensionless unless 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from pearl_fluid.algos import settings
 from pearl_fluid.envs.mpc import MPCConfig
 
 ALGOS = ("pearl", "sac", "sac_oracle")
 LOGGER_MODES = ("disabled", "offline", "online")
-SAC_VARIANTS = ("v_target", "twin_target_auto_alpha")
-MATMUL_DTYPES = ("float32", "bfloat16")  # AgentConfig.matmul_dtype (torch-free copy)
-MAX_N_STEP = 100  # largest algo.n_step (pearl_fluid.data.buffer.MAX_N_STEP, torch-free copy)
 ARCHS = ("cpu", "cuda", "auto")
 
 
@@ -73,52 +71,50 @@ class TaskConfig:
 
 
 @dataclass
-class AlgoConfig:
-    """The learner: PEARL (soft actor-critic + probabilistic context) or a SAC baseline.
-
-    ``algo=sac`` is multi-task SAC without context (latent_dim forced to 0); ``algo=sac_oracle``
-    appends the true normalised task parameters (``family.oracle_features``) to every
-    observation, an upper reference. Names of the network and optimiser fields follow
-    ``pearl_fluid.algos.pearl.AgentConfig``, to which they are forwarded.
-    """
+class _Learner:
+    """Which learner ``algo`` is (the agent's own settings follow it in :class:`AlgoConfig`)."""
 
     name: str = "pearl"  # "pearl" | "sac" | "sac_oracle"
     use_context: bool = True  # infer a latent task variable z from context (PEARL)
     oracle: bool = False  # append family.oracle_features(task) to the observation
-    hidden_sizes: list[int] = field(default_factory=lambda: [300, 300, 300])  # policy, Q, V
-    discount: float = 0.99  # gamma, per control step
-    tau: float = 0.005  # Polyak rate of the target network
-    policy_lr: float = 3e-4
-    qf_lr: float = 3e-4
-    vf_lr: float = 3e-4
-    context_lr: float = 3e-4
-    reward_scale: float = 5.0  # rewards are multiplied by this in the critic target
-    kl_lambda: float = 0.1  # weight of KL(q(z|c) || N(0, I)) in the encoder loss
-    sac_variant: str = "v_target"  # "v_target" (PEARL) | "twin_target_auto_alpha"
-    policy_mean_reg: float = 1e-3  # L2 on the pre-tanh policy mean
-    policy_std_reg: float = 1e-3  # L2 on the policy log-std
-    policy_pre_activation_reg: float = 0.0  # L2 on the pre-tanh action
-    alpha_lr: float = 3e-4  # temperature learning rate (twin_target_auto_alpha only)
-    init_alpha: float = 1.0  # initial temperature (twin_target_auto_alpha only)
-    target_entropy: float | None = None  # auto-alpha target (None = -action_dim)
-    matmul_dtype: str = "float32"  # "bfloat16": bf16 matrix products in the update (autocast)
-    compile: bool = False  # torch.compile the update's losses (tens of seconds at the first update)
-    n_step: int = 1  # n-step returns in the critic target, 1..100 (1 = one-step, PEARL)
-    critic_layer_norm: bool = False  # LayerNorm after each hidden layer of the Q and V networks
 
 
-@dataclass
-class EncoderConfig:
-    """PEARL's context encoder q(z | c): per-transition Gaussian factors, product of Gaussians."""
+# The agent's settings are declared once, in pearl_fluid.algos.settings.AgentConfig (default,
+# range, doc); the sections below are built from those it reads from ``algo.*`` and
+# ``encoder.*``, with the same names, defaults and types.
+AlgoConfig = make_dataclass(
+    "AlgoConfig",
+    settings.schema("algo"),
+    bases=(_Learner,),
+    namespace={
+        "__module__": __name__,
+        "__doc__": """The learner: PEARL (soft actor-critic + probabilistic context) or a SAC
+    baseline.
 
-    latent_dim: int = 5  # dimension of z (0 = no context at all)
-    hidden_sizes: list[int] = field(default_factory=lambda: [200, 200, 200])
-    use_information_bottleneck: bool = True  # stochastic z with KL to the prior
-    use_next_obs_in_context: bool = False  # context transition = (s, a, r[, s'])
-    # Rank r of an extra U U^T term in each factor's precision: 0 = PEARL's diagonal factors;
-    # > 0 = full-covariance posterior, r >= latent_dim = full rank (not in oyster;
-    # docs/pearl.md, "Encoder precision").
-    precision_rank: int = 0
+    ``algo=sac`` is multi-task SAC without context (latent_dim forced to 0); ``algo=sac_oracle``
+    appends the true normalised task parameters (``family.oracle_features``) to every
+    observation, an upper reference. After ``name``, ``use_context`` and ``oracle`` come the
+    agent's settings read from ``algo.<name>`` (networks, optimisers, losses:
+    ``hidden_sizes``, ``tau``, ``kl_lambda``, ``n_step``, ...), with their defaults, ranges and
+    docs in ``pearl_fluid.algos.settings.AgentConfig``.
+    """,
+    },
+)
+
+EncoderConfig = make_dataclass(
+    "EncoderConfig",
+    settings.schema("encoder"),
+    namespace={
+        "__module__": __name__,
+        "__doc__": """PEARL's context encoder q(z | c): per-transition Gaussian factors, product
+    of Gaussians.
+
+    The agent's settings read from ``encoder.<name>`` (``latent_dim``, ``hidden_sizes``,
+    ``use_information_bottleneck``, ``use_next_obs_in_context``, ``precision_rank``), with
+    their defaults, ranges and docs in ``pearl_fluid.algos.settings.AgentConfig``.
+    """,
+    },
+)
 
 
 @dataclass
@@ -331,6 +327,21 @@ def _check_keys(cfg: DictConfig, schema: DictConfig, prefix: str) -> None:
             _check_keys(sub, sub_schema, full + ".")
 
 
+def _check_agent_settings(cfg: DictConfig) -> None:
+    """The agent's settings (``algo.*``, ``encoder.*``) against their rules in
+    ``pearl_fluid.algos.settings``, each named by its config key."""
+    values = {}
+    for name in settings.SETTINGS:
+        key = settings.config_key(name)
+        if key is not None:
+            value = OmegaConf.select(cfg, key)
+            values[name] = list(value) if OmegaConf.is_list(value) else value
+    problem = settings.first_problem(values, lambda name: settings.config_key(name) or name)
+    if problem is not None:
+        name, value, rule, text = problem
+        _check(False, settings.config_key(name), value, rule.allowed if rule else text)
+
+
 def validate(cfg: DictConfig) -> None:
     """Check the ranges and names that types cannot express, before any work starts.
 
@@ -347,30 +358,7 @@ def validate(cfg: DictConfig) -> None:
     t, tr, mt = cfg.task, cfg.train, cfg.meta_test
     _check(cfg.algo.name in ALGOS, "algo.name", cfg.algo.name, " | ".join(ALGOS))
     _check(cfg.logger.mode in LOGGER_MODES, "logger.mode", cfg.logger.mode, "|".join(LOGGER_MODES))
-    _check(
-        cfg.algo.sac_variant in SAC_VARIANTS,
-        "algo.sac_variant",
-        cfg.algo.sac_variant,
-        " | ".join(SAC_VARIANTS),
-    )
-    _check(
-        cfg.algo.matmul_dtype in MATMUL_DTYPES,
-        "algo.matmul_dtype",
-        cfg.algo.matmul_dtype,
-        " | ".join(MATMUL_DTYPES),
-    )
-    _check(
-        not isinstance(cfg.algo.n_step, bool) and 1 <= cfg.algo.n_step <= MAX_N_STEP,
-        "algo.n_step",
-        cfg.algo.n_step,
-        f"an integer in [1, {MAX_N_STEP}]",
-    )
-    _check(
-        isinstance(cfg.algo.critic_layer_norm, bool),
-        "algo.critic_layer_norm",
-        cfg.algo.critic_layer_norm,
-        "true | false",
-    )
+    _check_agent_settings(cfg)
     _check(cfg.sim.arch in ARCHS, "sim.arch", cfg.sim.arch, " | ".join(ARCHS))
     _check(cfg.sim.default_fp in ("f32", "f64"), "sim.default_fp", cfg.sim.default_fp, "f32|f64")
     _check(
@@ -394,7 +382,6 @@ def validate(cfg: DictConfig) -> None:
         "train.checkpoint_every": tr.checkpoint_every,
         "train.torch_threads": tr.torch_threads,
         "meta_test.num_episodes": mt.num_episodes,
-        "encoder.latent_dim": cfg.encoder.latent_dim,
         "ae.latent_dim": cfg.ae.latent_dim,
         "ae.epochs": cfg.ae.epochs,
         "ae.batch_size": cfg.ae.batch_size,
@@ -433,19 +420,11 @@ def validate(cfg: DictConfig) -> None:
         mt.num_exp_traj_eval,
         "null or an integer >= 0",
     )
-    e = cfg.encoder
     _check(
-        e.precision_rank >= 0,
-        "encoder.precision_rank",
-        e.precision_rank,
-        "an integer >= 0 (ranks above encoder.latent_dim mean full rank)",
-    )
-    _check(
-        e.precision_rank == 0 or e.use_information_bottleneck,
-        "encoder.precision_rank",
-        e.precision_rank,
-        "0 with encoder.use_information_bottleneck=false (a low-rank precision needs the "
-        "Gaussian factors)",
+        cfg.encoder.latent_dim >= 1 or not cfg.algo.use_context,
+        "encoder.latent_dim",
+        cfg.encoder.latent_dim,
+        "an integer >= 1 with algo.use_context=true (0 is no context: algo=sac)",
     )
     for key, value in (("meta_test.split", mt.split), ("render.split", cfg.render.split)):
         _check(value in ("train", "test"), key, value, "train | test")
@@ -453,23 +432,13 @@ def validate(cfg: DictConfig) -> None:
         MPCConfig(**OmegaConf.to_container(cfg.render.mpc)).validate()
     except ValueError as err:
         raise ValueError(f"render.mpc: {err}") from None
-    rates = {
-        "algo.discount": (cfg.algo.discount, 0.0, 1.0),
-        "algo.tau": (cfg.algo.tau, 0.0, 1.0),
-        "ae.val_fraction": (cfg.ae.val_fraction, 0.0, 0.9),
-    }
-    for key, (value, lo, hi) in rates.items():
-        _check(lo <= value <= hi, key, value, f"a number in [{lo}, {hi}]")
-    for key in ("policy_lr", "qf_lr", "vf_lr", "context_lr", "reward_scale"):
-        value = cfg.algo[key]
-        _check(value > 0, f"algo.{key}", value, "a number > 0")
-    _check(cfg.algo.kl_lambda >= 0, "algo.kl_lambda", cfg.algo.kl_lambda, "a number >= 0")
+    _check(
+        0.0 <= cfg.ae.val_fraction <= 0.9,
+        "ae.val_fraction",
+        cfg.ae.val_fraction,
+        "a number in [0, 0.9]",
+    )
     _check(cfg.ae.lr > 0, "ae.lr", cfg.ae.lr, "a number > 0")
-    for key, sizes in (
-        ("algo.hidden_sizes", cfg.algo.hidden_sizes),
-        ("encoder.hidden_sizes", cfg.encoder.hidden_sizes),
-    ):
-        _check(len(sizes) >= 1 and all(s >= 1 for s in sizes), key, list(sizes), "sizes >= 1")
     _check(
         cfg.algo.use_context or cfg.algo.name != "pearl",
         "algo.use_context",

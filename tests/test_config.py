@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+import subprocess
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hydra import compose as hydra_compose
 from hydra import initialize_config_dir
@@ -123,24 +127,93 @@ def test_out_of_range_values_name_the_key(override: str, key: str) -> None:
         validate(compose(override.split()))
 
 
-def test_torch_free_name_lists_match_the_rl_core() -> None:
-    # config.py keeps its own copies so that composing a config never imports torch.
-    from pearl_fluid import config
-    from pearl_fluid.algos import pearl, sac
+def test_agent_settings_have_one_home_that_imports_no_torch() -> None:
+    # The schema, the validation and the agent's config all come from algos/settings.py, which
+    # composing a config imports; torch stays out.
+    code = (
+        "import sys\n"
+        "from pearl_fluid.config import compose, validate\n"
+        "validate(compose([]))\n"
+        "assert 'torch' not in sys.modules, 'torch imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
 
-    assert config.SAC_VARIANTS == sac.SAC_VARIANTS
-    assert tuple(pearl.MATMUL_DTYPES) == config.MATMUL_DTYPES
-    validate(compose(["algo.matmul_dtype=bfloat16"]))
-    with pytest.raises(ValueError, match=r"algo\.matmul_dtype"):
-        validate(compose(["algo.matmul_dtype=float16"]))
+
+def test_schema_sections_are_the_agent_settings() -> None:
+    from pearl_fluid.algos import settings
+    from pearl_fluid.algos.settings import AgentConfig
+    from pearl_fluid.train.factories import agent_config
+
+    schema = OmegaConf.structured(Config)
+    for f in dataclasses.fields(AgentConfig):
+        key = settings.config_key(f.name)
+        if key is None:
+            continue
+        default = getattr(AgentConfig(), f.name)
+        value = OmegaConf.select(schema, key)
+        assert (list(value) if OmegaConf.is_list(value) else value) == (
+            list(default) if isinstance(default, tuple) else default
+        ), key
+    # The factory maps every key (no field-by-field copy to fall out of date).
+    assert agent_config(compose(["seed=3"])) == AgentConfig(seed=3)
+    sac = agent_config(compose(["algo=sac", "encoder.precision_rank=2"]))
+    assert sac.latent_dim == 0 and sac.encoder_precision_rank == 0
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("algo.tau=0.0", r"algo\.tau=0\.0 is invalid; allowed: a number in \(0, 1\]"),
+        ("algo.alpha_lr=0", r"algo\.alpha_lr=0\.0 is invalid; allowed: a number > 0"),
+        ("algo.kl_lambda=-1", r"algo\.kl_lambda=-1\.0 is invalid; allowed: a number >= 0"),
+        ("algo.hidden_sizes=[]", r"algo\.hidden_sizes=\[\] is invalid; allowed: sizes >= 1"),
+        ("encoder.hidden_sizes=[8,0]", r"encoder\.hidden_sizes=\[8, 0\] is invalid"),
+        ("algo.sac_variant=td3", r"allowed: v_target \| twin_target_auto_alpha"),
+        ("algo.matmul_dtype=float16", r"algo\.matmul_dtype='float16'.*float32 \| bfloat16"),
+        ("encoder.latent_dim=0", r"encoder\.latent_dim=0 is invalid.*algo\.use_context"),
+        (
+            "encoder.use_information_bottleneck=false encoder.precision_rank=2",
+            r"encoder\.precision_rank=2 .*0 with encoder\.use_information_bottleneck=false",
+        ),
+    ],
+)
+def test_agent_settings_are_refused_by_their_config_key(override: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        validate(compose(override.split()))
+
+
+def test_agent_config_names_the_field() -> None:
+    from pearl_fluid.algos.settings import AgentConfig
+
+    cases = [
+        ({"tau": 0.0}, ValueError, r"tau must be in \(0, 1\], got 0\.0"),
+        ({"discount": 1.5}, ValueError, r"discount must be in \[0, 1\]"),
+        ({"latent_dim": 2.0}, TypeError, "latent_dim must be an int"),
+        ({"hidden_sizes": "64"}, TypeError, "hidden_sizes must be a sequence of ints"),
+        ({"encoder_hidden_sizes": ()}, ValueError, "encoder_hidden_sizes must be a non-empty"),
+        ({"sac_variant": "td3"}, ValueError, r"sac_variant must be one of \('v_target'"),
+        ({"target_entropy": "low"}, TypeError, "target_entropy must be a number or None"),
+        (
+            {"use_information_bottleneck": False, "encoder_precision_rank": 1},
+            ValueError,
+            "encoder_precision_rank must be 0 with use_information_bottleneck=false",
+        ),
+    ]
+    for kwargs, error, message in cases:
+        with pytest.raises(error, match=message):
+            AgentConfig(**kwargs).validate()
+    AgentConfig(target_entropy=-2, seed=np.int64(3), hidden_sizes=[np.int64(8)]).validate()
 
 
 def test_sample_efficiency_options_reach_the_agent_config() -> None:
-    from pearl_fluid import config
+    from pearl_fluid.algos import pearl, sac, settings
     from pearl_fluid.data import buffer
     from pearl_fluid.train.factories import agent_config
 
-    assert config.MAX_N_STEP == buffer.MAX_N_STEP
+    # The buffer serves n-step batches up to its own limit, the settings allow up to theirs.
+    assert settings.MAX_N_STEP == buffer.MAX_N_STEP
+    assert sac.SAC_VARIANTS is settings.SAC_VARIANTS
+    assert tuple(pearl.AUTOCAST_DTYPES) == settings.MATMUL_DTYPES
     default = agent_config(compose([]))
     assert default.n_step == 1 and default.critic_layer_norm is False
     cfg = compose(["algo.n_step=100", "algo.critic_layer_norm=true"])

@@ -18,164 +18,26 @@ import contextlib
 import dataclasses
 import logging
 import os
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import torch
 
 from pearl_fluid.algos import losses
-from pearl_fluid.algos.sac import SAC_VARIANTS, SACNetworks, polyak_update, sac_losses
-from pearl_fluid.data.buffer import MAX_N_STEP, NStepBatch, TransitionBatch
+from pearl_fluid.algos.sac import SACNetworks, lerp_targets, sac_losses
+from pearl_fluid.algos.settings import ARCHITECTURE_FIELDS, MATMUL_DTYPES, AgentConfig
+from pearl_fluid.data.buffer import NStepBatch, TransitionBatch
 from pearl_fluid.nets.encoder import GaussianContextEncoder, GaussianPosterior
-from pearl_fluid.nets.mlp import check_sizes
 
-__all__ = ["AgentConfig", "GaussianPosterior", "PEARLAgent"]
+__all__ = ["ARCHITECTURE_FIELDS", "AgentConfig", "GaussianPosterior", "PEARLAgent"]
 
 logger = logging.getLogger(__name__)
 
 #: ``AgentConfig.matmul_dtype`` -> the autocast dtype of the update's forward (None = off).
-MATMUL_DTYPES = {"float32": None, "bfloat16": torch.bfloat16}
-
-#: Config fields that fix the shapes of the networks (must match when loading a checkpoint).
-ARCHITECTURE_FIELDS = (
-    "latent_dim",
-    "hidden_sizes",
-    "encoder_hidden_sizes",
-    "sac_variant",
-    "use_information_bottleneck",
-    "use_next_obs_in_context",
-    "encoder_precision_rank",
-    "critic_layer_norm",
-)
-
-
-@dataclass
-class AgentConfig:
-    """Hyperparameters of :class:`PEARLAgent`; defaults are PEARL's published values (oyster's
-    ``configs/default.py``) unless noted.
-
-    Attributes:
-        latent_dim: size of z (oyster ``latent_size`` 5); 0 = no encoder (plain SAC).
-        hidden_sizes: policy / Q / V hidden widths (oyster ``net_size`` 300, three layers).
-        encoder_hidden_sizes: context encoder widths (oyster: 200, 200, 200).
-        discount: ``gamma`` (0.99).
-        tau: Polyak rate of the target network (``soft_target_tau`` 0.005).
-        policy_lr: Adam learning rate of the policy (3e-4).
-        qf_lr: of the twin Q networks (3e-4).
-        vf_lr: of the V network (3e-4).
-        context_lr: of the context encoder (3e-4).
-        alpha_lr: of ``log alpha`` (auto-alpha variant; SB3 / SAC v2 use 3e-4).
-        reward_scale: ``s_r`` multiplying rewards in the critic target (5; its inverse is the
-            entropy temperature of the ``v_target`` variant).
-        kl_lambda: weight of the KL bottleneck (0.1).
-        sac_variant: ``"v_target"`` (PEARL) or ``"twin_target_auto_alpha"`` (SAC v2).
-        use_information_bottleneck: Gaussian posterior with KL (True) or deterministic z.
-        use_next_obs_in_context: context transitions include ``s'`` (False).
-        encoder_precision_rank: rank of the extra precision term of each encoder factor
-            (0 = PEARL's diagonal factors; > 0 = full-covariance posterior, not in oyster;
-            ``pearl_fluid.nets.encoder``). Ranks above ``latent_dim`` are full rank and use
-            ``latent_dim`` (a larger U adds nothing).
-        policy_mean_reg: weight of ``mean(mu^2)`` in the policy loss (1e-3).
-        policy_std_reg: weight of ``mean(log sigma^2)`` (1e-3).
-        policy_pre_activation_reg: weight of ``mean(sum u^2)`` (0).
-        init_alpha: initial temperature of the auto-alpha variant (1.0, as SB3).
-        target_entropy: ``H_target`` of the auto-alpha variant; ``None`` = ``-action_dim``.
-        seed: seeds network initialisation and the agent's sampling generator; ``None`` draws
-            both from torch's global generator (so ``torch.manual_seed`` also fixes them).
-        matmul_dtype: ``"float32"`` (default) or ``"bfloat16"``: the update's forward pass
-            runs under ``torch.autocast`` with bf16 matrix products (float32 weights, optimizer
-            state, network outputs and losses; mixed precision, not in oyster). On CPUs with
-            AMX or AVX-512 BF16 this makes the products several times faster
-            (docs/algorithms.md, "Speed"); elsewhere it can be slower. Acting is float32.
-        compile: run the update's losses (forward and backward, not the optimizer step)
-            through ``torch.compile`` (inductor, static shapes, one graph). Same losses and
-            gradients as eager up to float rounding and the same sampling stream (the noise is
-            drawn outside the graph); compiling costs tens of seconds at the first update and
-            again for every new batch shape (docs/algorithms.md, "Update throughput").
-        n_step: ``n`` of the critic target's n-step returns (1 = one-step, PEARL). The agent
-            learns from whatever batch it is given (an n-step batch carries its per-row
-            ``discounts``); the trainer samples its batches with this ``n``
-            (``MultiTaskReplayBuffer.sample``; docs/algorithms.md, "Sample-efficiency options").
-        critic_layer_norm: LayerNorm (with gain and bias) after each hidden linear layer of the
-            Q and V networks, before the ReLU (not in oyster; the policy is unchanged).
-    """
-
-    latent_dim: int = 5
-    hidden_sizes: Sequence[int] = field(default_factory=lambda: (300, 300, 300))
-    encoder_hidden_sizes: Sequence[int] = field(default_factory=lambda: (200, 200, 200))
-    discount: float = 0.99
-    tau: float = 0.005
-    policy_lr: float = 3e-4
-    qf_lr: float = 3e-4
-    vf_lr: float = 3e-4
-    context_lr: float = 3e-4
-    alpha_lr: float = 3e-4
-    reward_scale: float = 5.0
-    kl_lambda: float = 0.1
-    sac_variant: str = "v_target"
-    use_information_bottleneck: bool = True
-    use_next_obs_in_context: bool = False
-    encoder_precision_rank: int = 0
-    policy_mean_reg: float = 1e-3
-    policy_std_reg: float = 1e-3
-    policy_pre_activation_reg: float = 0.0
-    init_alpha: float = 1.0
-    target_entropy: float | None = None
-    seed: int | None = None
-    matmul_dtype: str = "float32"
-    compile: bool = False
-    n_step: int = 1
-    critic_layer_norm: bool = False
-
-    def validate(self) -> None:
-        """Raise ``ValueError`` / ``TypeError`` naming the first invalid field."""
-        if isinstance(self.latent_dim, bool) or not isinstance(self.latent_dim, int):
-            raise TypeError(f"latent_dim must be an int, got {self.latent_dim!r}")
-        if self.latent_dim < 0:
-            raise ValueError(f"latent_dim must be >= 0, got {self.latent_dim}")
-        check_sizes(self.hidden_sizes, "hidden_sizes")
-        check_sizes(self.encoder_hidden_sizes, "encoder_hidden_sizes")
-        if not 0.0 <= self.discount <= 1.0:
-            raise ValueError(f"discount must be in [0, 1], got {self.discount}")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
-        for name in ("policy_lr", "qf_lr", "vf_lr", "context_lr", "alpha_lr", "reward_scale"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("kl_lambda", "policy_mean_reg", "policy_std_reg", "policy_pre_activation_reg"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        r = self.encoder_precision_rank
-        if isinstance(r, bool) or not isinstance(r, int) or r < 0:
-            raise ValueError(f"encoder_precision_rank must be an int >= 0, got {r!r}")
-        if r and not self.use_information_bottleneck:
-            raise ValueError("encoder_precision_rank > 0 needs use_information_bottleneck=True")
-        if self.sac_variant not in SAC_VARIANTS:
-            raise ValueError(f"sac_variant must be one of {SAC_VARIANTS}, got {self.sac_variant!r}")
-        if not self.init_alpha > 0:
-            raise ValueError(f"init_alpha must be > 0, got {self.init_alpha}")
-        if self.matmul_dtype not in MATMUL_DTYPES:
-            raise ValueError(
-                f"matmul_dtype must be one of {tuple(MATMUL_DTYPES)}, got {self.matmul_dtype!r}"
-            )
-        if not isinstance(self.compile, bool):
-            raise TypeError(f"compile must be a bool, got {self.compile!r}")
-        if isinstance(self.n_step, bool) or not isinstance(self.n_step, int):
-            raise TypeError(f"n_step must be an int, got {self.n_step!r}")
-        if not 1 <= self.n_step <= MAX_N_STEP:
-            raise ValueError(f"n_step must be in [1, {MAX_N_STEP}], got {self.n_step}")
-        if not isinstance(self.critic_layer_norm, bool):
-            raise TypeError(f"critic_layer_norm must be a bool, got {self.critic_layer_norm!r}")
-
-    def architecture(self) -> dict[str, Any]:
-        """The shape-defining fields as plain Python values (stored in checkpoints)."""
-        out = {}
-        for name in ARCHITECTURE_FIELDS:
-            v = getattr(self, name)
-            out[name] = [int(x) for x in v] if name.endswith("hidden_sizes") else v
-        return out
+AUTOCAST_DTYPES = {
+    name: None if name == "float32" else getattr(torch, name) for name in MATMUL_DTYPES
+}
 
 
 def _inductor_keeping_relu_backward(gm: torch.fx.GraphModule, example_inputs: list) -> Any:
@@ -293,6 +155,9 @@ class PEARLAgent:
         # walking the modules every update costs more than the Polyak step itself.
         self._target_pairs = self.nets.target_pairs()
         self._params = [p for g in self.optimizer.param_groups for p in g["params"]]
+        # Input shapes already checked by act() / update() (each checks a new shape once).
+        self._act_shapes: set[tuple] = set()
+        self._update_shapes: set[tuple] = set()
         # A compiled function, not compiled modules: state_dict keys stay those of the modules.
         self._loss = self._total_loss
         if cfg.compile:
@@ -408,37 +273,42 @@ class PEARLAgent:
             float32 actions in [-1, 1], shape (B, A).
         """
         obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device)
-        if obs_t.dim() != 2 or obs_t.shape[1] != self.obs_dim:
-            raise ValueError(
-                f"act(): obs must have shape (B, {self.obs_dim}), got {tuple(obs_t.shape)}"
-            )
-        b = obs_t.shape[0]
-        if self.latent_dim == 0:
-            if z is not None and z.numel() > 0:
-                raise ValueError("act(): this agent has latent_dim=0, pass z=None")
-            x = obs_t
-        else:
-            if z is None:
-                raise ValueError(f"act(): z of shape ({b}, {self.latent_dim}) is required")
+        if z is not None:
             z = z.to(self.device, torch.float32)
-            if z.dim() != 2 or z.shape[1] != self.latent_dim or z.shape[0] not in (1, b):
-                raise ValueError(
-                    f"act(): z must have shape ({b}, {self.latent_dim}) or (1, {self.latent_dim}),"
-                    f" got {tuple(z.shape)}"
-                )
-            x = torch.cat((obs_t, z.expand(b, -1)), dim=-1)
+        # Shapes are checked once per new pair of shapes, not on every step of a rollout.
+        shapes = (obs_t.shape, None if z is None else z.shape)
+        if shapes not in self._act_shapes:
+            self._check_act(obs_t, z)
+            self._act_shapes.add(shapes)
+        x = obs_t if self.latent_dim == 0 else torch.cat((obs_t, z.expand(len(obs_t), -1)), -1)
         with torch.no_grad():
             action = self.nets.policy(x, deterministic=deterministic, generator=self.generator)[0]
         return action.cpu().numpy()
 
+    def _check_act(self, obs: torch.Tensor, z: torch.Tensor | None) -> None:
+        """Raise ``ValueError`` unless ``obs`` is (B, D) and ``z`` fits it (see :meth:`act`)."""
+        if obs.dim() != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(
+                f"act(): obs must have shape (B, {self.obs_dim}), got {tuple(obs.shape)}"
+            )
+        b = obs.shape[0]
+        if self.latent_dim == 0:
+            if z is not None and z.numel() > 0:
+                raise ValueError("act(): this agent has latent_dim=0, pass z=None")
+        elif z is None:
+            raise ValueError(f"act(): z of shape ({b}, {self.latent_dim}) is required")
+        elif z.dim() != 2 or z.shape[1] != self.latent_dim or z.shape[0] not in (1, b):
+            raise ValueError(
+                f"act(): z must have shape ({b}, {self.latent_dim}) or (1, {self.latent_dim}),"
+                f" got {tuple(z.shape)}"
+            )
+
     # ------------------------------------------------------------------------------ learning
     def _check_batch(
         self, batch: TransitionBatch | NStepBatch, context: torch.Tensor | None
-    ) -> int:
-        if not isinstance(batch, (TransitionBatch, NStepBatch)):
-            raise TypeError(
-                f"batch must be a TransitionBatch or NStepBatch, got {type(batch).__name__}"
-            )
+    ) -> None:
+        """Raise ``ValueError`` unless the batch's fields are (T, B, ...) of this agent's widths
+        and the context is (T, N, C) with N >= 1 (``None`` exactly when ``latent_dim == 0``)."""
         if batch.obs.dim() != 3:
             raise ValueError(f"batch.obs must be (T, B, D), got {tuple(batch.obs.shape)}")
         t, b = batch.obs.shape[:2]
@@ -468,7 +338,6 @@ class PEARLAgent:
                 )
             if context.shape[1] == 0:
                 raise ValueError("update(): context is empty (N = 0)")
-        return t * b
 
     def update(
         self, batch: TransitionBatch | NStepBatch, context: torch.Tensor | None
@@ -488,12 +357,25 @@ class PEARLAgent:
             an encoder ``encoder/kl`` and ``encoder/var_mean`` (bottleneck only) and
             ``encoder/z_mean_abs``.
         """
-        n = self._check_batch(batch, context)
-        t = batch.obs.shape[0]
+        if not isinstance(batch, (TransitionBatch, NStepBatch)):
+            raise TypeError(
+                f"batch must be a TransitionBatch or NStepBatch, got {type(batch).__name__}"
+            )
+        # Checked once per new combination of shapes, not on every gradient step.
+        shapes = (
+            type(batch),
+            *(x.shape for x in batch),
+            None if context is None else context.shape,
+        )
+        if shapes not in self._update_shapes:
+            self._check_batch(batch, context)
+            self._update_shapes.add(shapes)
+        t, b = batch.obs.shape[:2]
+        n = t * b
         dev = self.device
         flat = tuple(x.to(dev, torch.float32).reshape(n, -1) for x in batch)
         noise = self._draw_noise(t, n)
-        autocast_dtype = MATMUL_DTYPES[self.cfg.matmul_dtype]
+        autocast_dtype = AUTOCAST_DTYPES[self.cfg.matmul_dtype]
         with _compiling_outside_ci(self.cfg.compile):
             with torch.autocast(
                 dev.type, dtype=autocast_dtype or torch.bfloat16, enabled=autocast_dtype is not None
@@ -503,7 +385,7 @@ class PEARLAgent:
                 p.grad = None
             total.backward()
         self.optimizer.step()
-        polyak_update(*self._target_pairs, self.cfg.tau)
+        lerp_targets(*self._target_pairs, self.cfg.tau)  # tau validated with the config
         self.num_updates += 1
         # One device->host transfer for all metrics.
         names = list(metrics)

@@ -25,10 +25,9 @@ import torch
 from torch import nn
 
 from pearl_fluid.algos import losses
+from pearl_fluid.algos.settings import SAC_VARIANTS
 from pearl_fluid.nets.critics import TwinQNetwork, VNetwork
 from pearl_fluid.nets.policy import TanhGaussianPolicy
-
-SAC_VARIANTS = ("v_target", "twin_target_auto_alpha")
 
 
 def polyak_update(
@@ -36,13 +35,13 @@ def polyak_update(
 ) -> None:
     """In place ``target <- (1 - tau) target + tau online`` for every pair of tensors.
 
-    A loop of ``Tensor.lerp_`` (a fused multi-tensor ``torch._foreach_lerp_`` saves about
-    7 us per update for the V target network, well under 1 %: not worth a private API).
-
     Args:
         target: target-network tensors (parameters), modified in place.
         online: online-network tensors, same shapes, in the same order.
         tau: averaging rate in (0, 1].
+
+    Raises:
+        ValueError: ``tau`` outside (0, 1], or the two lists differ in length.
     """
     if not 0.0 < tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {tau}")
@@ -50,6 +49,18 @@ def polyak_update(
     online = list(online)
     if len(target) != len(online):
         raise ValueError(f"polyak_update: {len(target)} target vs {len(online)} online tensors")
+    lerp_targets(target, online, tau)
+
+
+def lerp_targets(
+    target: Sequence[torch.Tensor], online: Sequence[torch.Tensor], tau: float
+) -> None:
+    """:func:`polyak_update` without its checks, for a caller that validated ``tau`` and paired
+    the tensors once (the agent's update, every gradient step).
+
+    A loop of ``Tensor.lerp_`` (a fused multi-tensor ``torch._foreach_lerp_`` saves about
+    7 us per update for the V target network, well under 1 %: not worth a private API).
+    """
     with torch.no_grad():
         for t, o in zip(target, online):
             t.lerp_(o, tau)

@@ -16,6 +16,7 @@ import torch
 from gymnasium import spaces
 from omegaconf import DictConfig, OmegaConf
 
+from pearl_fluid.algos import settings
 from pearl_fluid.algos.pearl import AgentConfig, PEARLAgent
 from pearl_fluid.data.buffer import MultiTaskReplayBuffer
 from pearl_fluid.tasks import TaskFamily, TaskParams, make_task_family
@@ -106,41 +107,19 @@ def oracle_matrix(family: TaskFamily, tasks: Sequence[TaskParams]) -> np.ndarray
 def agent_config(cfg: DictConfig) -> AgentConfig:
     """The RL core's ``AgentConfig`` from the ``algo`` and ``encoder`` sections.
 
+    Every agent setting is read from its config key (``pearl_fluid.algos.settings``).
+
     Args:
-        cfg: the run config; ``algo.use_context=false`` (sac, sac_oracle) forces latent_dim 0.
+        cfg: the run config; ``algo.use_context=false`` (sac, sac_oracle) forces latent_dim 0
+            (and so no encoder).
 
     Returns:
         The agent config (seeded with ``cfg.seed``).
     """
-    a, e = cfg.algo, cfg.encoder
-    return AgentConfig(
-        latent_dim=int(e.latent_dim) if a.use_context else 0,
-        hidden_sizes=tuple(int(h) for h in a.hidden_sizes),
-        encoder_hidden_sizes=tuple(int(h) for h in e.hidden_sizes),
-        discount=float(a.discount),
-        tau=float(a.tau),
-        policy_lr=float(a.policy_lr),
-        qf_lr=float(a.qf_lr),
-        vf_lr=float(a.vf_lr),
-        context_lr=float(a.context_lr),
-        alpha_lr=float(a.alpha_lr),
-        reward_scale=float(a.reward_scale),
-        kl_lambda=float(a.kl_lambda),
-        sac_variant=str(a.sac_variant),
-        use_information_bottleneck=bool(e.use_information_bottleneck),
-        use_next_obs_in_context=bool(e.use_next_obs_in_context),
-        encoder_precision_rank=int(e.precision_rank) if a.use_context else 0,
-        policy_mean_reg=float(a.policy_mean_reg),
-        policy_std_reg=float(a.policy_std_reg),
-        policy_pre_activation_reg=float(a.policy_pre_activation_reg),
-        init_alpha=float(a.init_alpha),
-        target_entropy=None if a.target_entropy is None else float(a.target_entropy),
-        matmul_dtype=str(a.matmul_dtype),
-        compile=bool(a.compile),
-        n_step=int(a.n_step),
-        critic_layer_norm=bool(a.critic_layer_norm),
-        seed=int(cfg.seed),
-    )
+    values = settings.from_config(cfg)
+    if not cfg.algo.use_context:
+        values.update(latent_dim=0, encoder_precision_rank=0)
+    return AgentConfig(**values, seed=int(cfg.seed))
 
 
 def make_agent(cfg: DictConfig, obs_dim: int, action_dim: int) -> PEARLAgent:

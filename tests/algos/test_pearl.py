@@ -274,6 +274,33 @@ def test_bad_input() -> None:
         agent.prior(0)
 
 
+def test_bad_shapes_are_refused_after_good_ones() -> None:
+    # act() and update() check each new combination of input shapes once: a shape seen and
+    # accepted is not checked again, a new one is.
+    buf = _buffer()
+    rng = np.random.default_rng(0)
+    agent = _agent()
+    batch = buf.sample(range(T), 8, rng)
+    ctx = buf.sample_context(range(T), 4, rng)
+    z = agent.prior(2).mean
+    for _ in range(2):
+        assert agent.act(np.zeros((2, D)), z).shape == (2, A)
+        agent.update(batch, ctx)
+    assert agent.act(np.zeros((2, D)), z[:1]).shape == (2, A)  # one z for all rows
+    with pytest.raises(ValueError, match=r"obs must have shape \(B, 4\)"):
+        agent.act(np.zeros((2, D + 1)), z)
+    with pytest.raises(ValueError, match="z must have shape"):
+        agent.act(np.zeros((3, D)), z)
+    with pytest.raises(ValueError, match="z of shape"):
+        agent.act(np.zeros((2, D)), None)
+    with pytest.raises(ValueError, match=r"batch\.rewards has shape"):
+        agent.update(batch._replace(rewards=batch.rewards[..., :0]), ctx)
+    with pytest.raises(ValueError, match="for a batch of 3 tasks"):
+        agent.update(batch, ctx[:2])
+    with pytest.raises(TypeError, match="TransitionBatch"):
+        agent.update(tuple(batch), ctx)
+
+
 @pytest.mark.gpu
 def test_cuda_update_and_cpu_reload() -> None:
     buf = _buffer()
