@@ -97,7 +97,8 @@ def run_vector_episodes(
     Returns:
         One ``run_episode``-style dict per environment: ``actions`` (T, 2), ``rewards`` (T,),
         ``reward_velocity`` (T,), ``heights`` (T + 1,) m, ``times`` (T + 1,) s, ``return``,
-        ``target_height``, ``terminated``, ``ball_left_box``, and for ``render_envs``
+        ``target_height``, ``terminated``, ``ball_left_box``, ``metrics`` (the env's
+        ``episode_metrics`` info entries summed over the episode), and for ``render_envs``
         ``frames`` (list of (H, W, 3) uint8); an environment that terminates early stops
         contributing (its arrays end there) while the others go on.
     """
@@ -122,6 +123,8 @@ def run_vector_episodes(
     actions: list[list[np.ndarray]] = [[] for _ in range(n)]
     rewards: list[list[float]] = [[] for _ in range(n)]
     reward_v: list[list[float]] = [[] for _ in range(n)]
+    metric_keys = tuple(getattr(venv, "episode_metrics", ()))
+    sums = np.zeros((n, len(metric_keys)))
     done = np.zeros(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
     left = np.zeros(n, dtype=bool)
@@ -142,6 +145,8 @@ def run_vector_episodes(
             heights[i].append(float(infos[i].get("ball_height", math.nan)))
             terminated[i] = bool(term[i])
             left[i] |= bool(infos[i].get("ball_left_box", False))
+            for j, key in enumerate(metric_keys):
+                sums[i, j] += float(infos[i][key])
             if int(i) in frames:
                 frames[int(i)].append(venv.render(int(i)))
         done |= np.asarray(term, dtype=bool) | np.asarray(trunc, dtype=bool)
@@ -156,6 +161,7 @@ def run_vector_episodes(
             "target_height": float(infos[i].get("target_height", math.nan)),
             "terminated": bool(terminated[i]),
             "ball_left_box": bool(left[i]),
+            "metrics": {key: float(sums[i, j]) for j, key in enumerate(metric_keys)},
         }
         for i in range(n)
     ]

@@ -37,3 +37,10 @@ def stats():
     """experiments/ball_lift/stats.py (needs rliable, the ``study`` extra)."""
     pytest.importorskip("rliable", reason="rliable is the study extra: pip install -e '.[study]'")
     return _load("stats")
+
+
+@pytest.fixture(scope="session")
+def study():
+    """experiments/ball_lift/study.py (needs rliable, the ``study`` extra)."""
+    pytest.importorskip("rliable", reason="rliable is the study extra: pip install -e '.[study]'")
+    return _load("study")

@@ -1,0 +1,78 @@
+"""The study's groups and report: the same simulators for every controller, rliable numbers."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+def _fake_run(root: Path, name: str, algo: str, last: np.ndarray, groups=("inside",)) -> Path:
+    """A run directory with study results: ``last`` (repeats, tasks) returns of trajectory K."""
+    run = root / name
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yaml").write_text("task:\n  max_episode_steps: 10\n")
+    for group in groups:
+        for r, row in enumerate(last):
+            out = run / "study" / group / f"r{r}"
+            out.mkdir(parents=True)
+            per_task = [
+                {
+                    "returns": [0.0, float(v)],
+                    "lengths": [10, 10 if v > 20 else 5],
+                    "exited": [False, not v > 20],
+                    "metrics": {"within_5cm": [0.0, 5.0], "reward_seed": [0.0, 2 * float(v)]},
+                }
+                for v in row
+            ]
+            (out / "meta_test.json").write_text(json.dumps({"algo": algo, "per_task": per_task}))
+    return run
+
+
+def test_every_group_and_repeat_is_one_command_and_done_ones_are_skipped(study, tmp_path) -> None:
+    run = _fake_run(tmp_path, "pearl_s0", "pearl", np.full((1, 2), 50.0))
+    jobs = study.meta_test_commands(run, list(study.GROUPS), 2, 16, 3, "pearl-fluid-test")
+    # inside/r0 exists already: 4 groups x 2 repeats - 1
+    assert len(jobs) == 7
+    outs = {str(out.relative_to(run)) for out, _ in jobs}
+    assert "study/inside/r0" not in outs and "study/finer/r1" in outs
+    finer = dict(jobs)[run / "study" / "finer" / "r1"]
+    assert "+meta_test.task_params.solver.n_grid=96" in finer
+    assert "meta_test.split=train" in finer and "meta_test.seed=5000" in finer
+    assert "seed=1" in finer and "meta_test.num_tasks=16" in finer
+    jelly = dict(jobs)[run / "study" / "jelly" / "r0"]
+    assert "+meta_test.task_params.test_jelly_prob=1.0" in jelly
+    # inside and finer are the same simulators; only the grid differs
+    assert study.GROUPS["inside"][:2] == study.GROUPS["finer"][:2]
+
+
+def test_report_normalises_averages_repeats_and_pairs_tasks(study, tmp_path) -> None:
+    cap = 11.0 * 10
+    pearl = [
+        _fake_run(tmp_path, f"pearl_s{s}", "pearl", np.array([[55.0, 88.0, 33.0]] * 2) + s)
+        for s in range(3)
+    ]
+    sac = [_fake_run(tmp_path, f"sac_s{s}", "sac", np.array([[11.0, 22.0, 33.0]])) for s in (0, 1)]
+    data = study.load_runs(pearl + sac, ["inside"])
+    assert study.score_matrix(data["inside"]["pearl"], "last").shape == (3, 3)
+    report = study.summarize(data, reps=200)["inside"]
+    rows = report["controllers"]
+    assert rows["pearl"]["runs"] == 3 and rows["sac"]["runs"] == 2
+    assert rows["sac"]["last"][0] == pytest.approx(22.0 / cap)  # IQM of 11, 22, 33 (x2)
+    lo, point, hi = rows["pearl"]["last"][1], rows["pearl"]["last"][0], rows["pearl"]["last"][2]
+    assert lo <= point <= hi
+    assert rows["pearl"]["seed_last"][0] == pytest.approx(2 * point)
+    assert rows["sac"]["within"] == pytest.approx(np.mean([1.0, 0.5, 0.5]))  # 5 of 5, 10, 10
+    assert rows["sac"]["exited"] == pytest.approx(1 / 3)
+    mean_diff = report["paired_pearl_minus"]["sac"][0]
+    assert mean_diff == pytest.approx((np.mean([56.0, 89.0, 34.0]) - 22.0) / cap)
+    assert "runs: pearl 3, sac 2" in report["caption"] and "3 tasks" in report["caption"]
+
+
+def test_controllers_on_other_task_counts_are_refused(study, tmp_path) -> None:
+    a = _fake_run(tmp_path, "a", "pearl", np.ones((1, 3)))
+    b = _fake_run(tmp_path, "b", "sac", np.ones((1, 2)))
+    with pytest.raises(SystemExit, match="different task counts"):
+        study.summarize(study.load_runs([a, b], ["inside"]), reps=50)
