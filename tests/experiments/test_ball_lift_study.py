@@ -68,7 +68,7 @@ def test_report_normalises_averages_repeats_and_pairs_tasks(study, tmp_path) -> 
     assert rows["sac"]["exited"] == pytest.approx(1 / 3)
     mean_diff = report["paired_pearl_minus"]["sac"][0]
     assert mean_diff == pytest.approx((np.mean([56.0, 89.0, 34.0]) - 22.0) / cap)
-    assert "runs: pearl 3, sac 2" in report["caption"] and "3 tasks" in report["caption"]
+    assert "runs: 3 pearl, 2 sac" in report["caption"] and "3 tasks" in report["caption"]
 
 
 def test_controllers_on_other_task_counts_are_refused(study, tmp_path) -> None:
