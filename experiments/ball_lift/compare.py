@@ -15,7 +15,7 @@ written by ``pearl-fluid-test``, commands in experiments/ball_lift/README.md) an
    over seeds (sample std, and min - max), its share of the maximum and the multiple of
    random (``--random-inside`` / ``--random``: the train / held-out means of
    ``experiments/ball_lift/controllers.py``, measured on other simulators: indicative);
-3. the learning targets of issue 7 on the inside group (PEARL >= 90 % of the maximum,
+3. release 0.1.0's learning targets on the inside group (PEARL >= 90 % of the maximum,
    >= 1.5 x random, above ``sac`` by more than the seed spread, within 10 % of ``sac_oracle``),
    each marked met / not met.
 
@@ -401,7 +401,7 @@ def main() -> None:
     print(markdown_stats(stats))
     checks = targets(stats, max_return, args.random_inside)
     if checks:
-        print("\nissue 7 targets (inside group):")
+        print("\nrelease 0.1.0 targets (inside group):")
         for c in checks:
             verdict = {True: "met    ", False: "NOT met", None: "n/a    "}[c["met"]]
             print(f"  {verdict}  {c['target']}: {c['value']}")
