@@ -44,3 +44,9 @@ def study():
     """experiments/ball_lift/study.py (needs rliable, the ``study`` extra)."""
     pytest.importorskip("rliable", reason="rliable is the study extra: pip install -e '.[study]'")
     return _load("study")
+
+
+@pytest.fixture(scope="session")
+def curves():
+    """experiments/ball_lift/curves.py."""
+    return _load("curves")
