@@ -39,7 +39,7 @@ ARCHS = ("cpu", "cuda", "auto")
 class SimConfig:
     """Taichi runtime of the simulator, initialised by the entry points (never at import).
 
-    Only used when the task family needs the simulator (``task.requires_sim``).
+    Only used when the task family needs the simulator (its ``requires_sim`` attribute).
     """
 
     arch: str = "cpu"  # Taichi backend: "cpu" | "cuda" | "auto" (cuda when present)
@@ -67,7 +67,6 @@ class TaskConfig:
     train_seed: int = 0  # seed of family.sample(..., "train"); fixed across run seeds
     test_seed: int = 1000  # seed of family.sample(..., "test")
     max_episode_steps: int | None = None  # horizon override (None = the family's own)
-    requires_sim: bool = False  # the family steps the Taichi simulator (initialise Taichi)
 
 
 @dataclass

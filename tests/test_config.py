@@ -60,7 +60,8 @@ def test_defaults_are_pearl_on_point_goal_and_baselines_switch_context() -> None
 
 def test_quickstart_targets_ball_lift_on_the_cpu() -> None:
     cfg = compose(["experiment=quickstart"])
-    assert cfg.task.name == "ball_lift" and cfg.task.requires_sim and cfg.sim.arch == "cpu"
+    assert cfg.task.name == "ball_lift" and cfg.sim.arch == "cpu"
+    assert "requires_sim" not in cfg.task  # the family declares it (TaskFamily.requires_sim)
 
 
 @pytest.mark.parametrize("launcher", ["basic", "submitit_local", "submitit_slurm", "slurm"])

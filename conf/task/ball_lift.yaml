@@ -3,4 +3,3 @@
 name: ball_lift
 num_train_tasks: 20
 num_test_tasks: 8
-requires_sim: true

@@ -5,4 +5,3 @@ params:
   env_id: Pendulum-v1
 num_train_tasks: 1
 num_test_tasks: 1
-requires_sim: false

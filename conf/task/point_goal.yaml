@@ -3,4 +3,3 @@
 name: point_goal
 num_train_tasks: 40
 num_test_tasks: 20
-requires_sim: false

@@ -134,6 +134,7 @@ class BallLiftFamily(TaskFamily):
     """
 
     name = "ball_lift"
+    requires_sim = True  # every env steps the MLS-MPM solver
 
     def __init__(
         self,

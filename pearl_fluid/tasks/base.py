@@ -153,11 +153,15 @@ class TaskFamily:
         name: registered family name, stored in every ``TaskParams.family``.
         max_episode_steps: horizon of one episode (transitions), the env truncates there.
         oracle_dim: length P of ``oracle_features(task)``.
+        requires_sim: the family's envs step the Taichi simulator (``pearl_fluid.sim``), so
+            the entry points initialise Taichi (from the ``sim`` config section) before they
+            build an env. False for families of plain NumPy / Gymnasium envs.
     """
 
     name: str = ""
     max_episode_steps: int = 0
     oracle_dim: int = 0
+    requires_sim: bool = False
 
     def sample(self, n: int, split: str = "train", seed: int = 0) -> list[TaskParams]:
         """Draw ``n`` tasks from the train or the held-out test region.

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import errno
 import json
+import logging
 import os
 import pickle
 import random
@@ -36,6 +37,16 @@ AGENT = "agent.pt"  # networks + observation adapter + config only (for test / r
 REQUIRED = {
     "agent": ("config", "state", "agent", "adapter"),
     "full": ("config", "state", "agent", "adapter", "rl_buffer", "enc_buffer", "rng"),
+}
+
+
+logger = logging.getLogger(__name__)
+
+#: Keys that saved configs of older runs hold and the schema no longer has, with where their
+#: setting lives now. :func:`parse_saved_config` drops them, so such runs still resume and
+#: evaluate.
+RETIRED_KEYS = {
+    "task.requires_sim": "the task family's requires_sim class attribute (TaskFamily)",
 }
 
 
@@ -182,6 +193,8 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
 def parse_saved_config(text: Any, source: str | Path) -> dict[str, Any]:
     """A run's saved config (``config.yaml``, or a checkpoint's embedded copy) as a dict.
 
+    Keys of :data:`RETIRED_KEYS` are dropped (with an info-level note).
+
     Raises:
         CheckpointError: naming ``source``, when the text is not YAML, is empty, or is not
             a mapping of settings.
@@ -196,6 +209,11 @@ def parse_saved_config(text: Any, source: str | Path) -> dict[str, Any]:
             f"the saved config of {source} is empty or not a mapping of settings "
             f"(got {type(data).__name__}); restore it from the run's checkpoint or start anew"
         )
+    for key, now in RETIRED_KEYS.items():
+        section, leaf = key.split(".")
+        if isinstance(data.get(section), dict) and leaf in data[section]:
+            del data[section][leaf]
+            logger.info("saved config of %s: %s is no longer a setting (now %s)", source, key, now)
     return data
 
 

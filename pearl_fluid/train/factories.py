@@ -23,18 +23,25 @@ from pearl_fluid.tasks import TaskFamily, TaskParams, make_task_family
 from pearl_fluid.train.obs_adapter import ObsAdapter
 
 
-def init_runtime(cfg: DictConfig, taichi: bool | None = None) -> None:
+def init_runtime(
+    cfg: DictConfig, taichi: bool | None = None, family: TaskFamily | None = None
+) -> None:
     """Seed Python, NumPy and torch, set torch threads, and initialise Taichi if needed.
 
     Args:
-        cfg: the run config (``seed``, ``train.torch_threads``, ``sim``, ``task.requires_sim``).
-        taichi: force (True) or skip (False) ``ti.init``; None = ``cfg.task.requires_sim``.
+        cfg: the run config (``seed``, ``train.torch_threads``, ``sim``, ``task``).
+        taichi: force (True) or skip (False) ``ti.init``; None = ask the task family
+            (``TaskFamily.requires_sim``).
+        family: the run's family, when the caller has built it already (else it is built from
+            ``cfg.task`` to be asked).
     """
     torch.set_num_threads(int(cfg.train.torch_threads))
     random.seed(cfg.seed)
     np.random.seed(cfg.seed % 2**32)  # noqa: NPY002 - third-party code may use the legacy RNG
     torch.manual_seed(cfg.seed)
-    if taichi if taichi is not None else cfg.task.requires_sim:
+    if taichi is None:
+        taichi = bool((family if family is not None else make_family(cfg)).requires_sim)
+    if taichi:
         from pearl_fluid.sim.runtime import init_taichi
 
         init_taichi(

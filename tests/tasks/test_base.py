@@ -69,3 +69,10 @@ def test_base_class_hooks_name_the_missing_method() -> None:
 
     with pytest.raises(TypeError, match="_sample"):
         Half().sample(1, "train", 0)
+
+
+def test_families_declare_whether_they_need_the_simulator() -> None:
+    assert TaskFamily.requires_sim is False
+    assert make_task_family("point_goal").requires_sim is False
+    assert make_task_family({"name": "gym", "env_id": "Pendulum-v1"}).requires_sim is False
+    assert make_task_family("ball_lift").requires_sim is True

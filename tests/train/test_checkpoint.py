@@ -117,6 +117,13 @@ def test_a_broken_saved_config_is_named(text: str, match: str) -> None:
     assert ck.parse_saved_config("seed: 3\n", "x") == {"seed": 3}
 
 
+def test_retired_keys_of_old_saved_configs_are_dropped() -> None:
+    # task.requires_sim was a config key; the family declares it now (TaskFamily.requires_sim).
+    text = "seed: 1\ntask:\n  name: ball_lift\n  requires_sim: true\n"
+    assert ck.parse_saved_config(text, "x") == {"seed": 1, "task": {"name": "ball_lift"}}
+    assert set(ck.RETIRED_KEYS) == {"task.requires_sim"}
+
+
 def test_a_checkpoint_without_its_agent_is_refused_by_name(tmp_path: Path) -> None:
     path = ck.save_checkpoint(tmp_path / "last.pt", {"kind": "full", "config": "seed: 0\n"})
     with pytest.raises(ck.CheckpointError, match=r"lacks 'state', 'agent', 'adapter'"):

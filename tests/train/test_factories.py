@@ -1,4 +1,5 @@
-"""The observation adapter's field modes (``ae.mode``): the pooled raw field of the ablation.
+"""Factories: the runtime asks the task family whether to start Taichi; the observation
+adapter's field modes (``ae.mode``), the pooled raw field of the ablation.
 
 ``ae.mode=pool`` must feed the per-channel scaled field averaged over blocks, with the width
 ``C * rows * cols``, survive a state-dict round trip, reject grids that do not divide the
@@ -138,3 +139,29 @@ def test_ball_lift_meta_train_with_the_pooled_field(taichi_cpu, tmp_path) -> Non
     assert state["agent"]["obs_dim"] == adapter["dim"] == 11 + 3 * 2 * 4
     assert adapter["ae_trained"] and adapter["ae"] is None
     assert adapter["field_scale"].shape == (3,) and np.isfinite(adapter["field_scale"]).all()
+
+
+def test_entry_points_ask_the_family_whether_to_start_taichi(monkeypatch) -> None:
+    import pearl_fluid.sim.runtime as runtime
+    from pearl_fluid.config import compose
+    from pearl_fluid.train.factories import init_runtime, make_family
+
+    calls = []
+    monkeypatch.setattr(runtime, "init_taichi", lambda **kw: calls.append(kw))
+    init_runtime(compose(["debug=default"]))  # point_goal: no simulator
+    assert calls == []
+    user = compose(
+        [
+            "debug=default",
+            "task.name=null",
+            "task._target_=tests.train.tiny_families:SimPointGoalFamily",
+            "sim.cpu_max_num_threads=1",
+        ]
+    )
+    family = make_family(user)
+    assert family.requires_sim
+    init_runtime(user)
+    init_runtime(user, family=family)
+    assert [c["threads"] for c in calls] == [1, 1]  # from the sim section
+    init_runtime(user, taichi=False)
+    assert len(calls) == 2

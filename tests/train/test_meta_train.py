@@ -257,6 +257,30 @@ def test_posterior_collection_of_one_trajectory_uses_the_posterior_only_from_sta
     assert len(calls) == int(from_start) + 1 + int(from_start)
 
 
+def test_a_run_saved_with_task_requires_sim_resumes_and_evaluates(tmp_path: Path) -> None:
+    # Runs written while task.requires_sim was a config key hold it in config.yaml and in each
+    # checkpoint's copy; they resume and meta-test as before (the key is dropped on loading).
+    run = tmp_path / "run"
+    common = ("logger.video=false", "logger.plots=false")
+    meta_train(_cfg(run, "train.num_iterations=1", *common))
+    text = (run / "config.yaml").read_text().replace("task:\n", "task:\n  requires_sim: false\n")
+    assert "requires_sim" in text
+    (run / "config.yaml").write_text(text)
+    for name in (ck.LAST, ck.AGENT):
+        state = ck.load_checkpoint(run / "checkpoints" / name)
+        state["config"] = state["config"].replace("task:\n", "task:\n  requires_sim: false\n")
+        ck.save_checkpoint(
+            run / "checkpoints" / name, {k: v for k, v in state.items() if k != "path"}
+        )
+    from pearl_fluid.cli import resume_config
+
+    resumed = resume_config(_cfg(tmp_path / "x", f"train.resume={run}"), ["train.num_iterations=2"])
+    assert "requires_sim" not in resumed.task
+    assert meta_train(resumed)["iterations"] == 2
+    out = meta_test(_cfg(tmp_path / "test", f"checkpoint={run}", *common))
+    assert all(math.isfinite(r) for r in out["return_by_episode"])
+
+
 def test_resume_accepts_settings_added_after_the_run_at_their_default() -> None:
     import yaml
     from omegaconf import OmegaConf
@@ -329,3 +353,4 @@ def test_a_non_finite_loss_stops_the_run_by_name_and_keeps_the_checkpoint(tmp_pa
     with pytest.raises(FloatingPointError, match=r"non-finite losses/\w+.*checkpoint"):
         meta_train(_cfg(run, "algo.reward_scale=1e30"))
     assert ck.load_checkpoint(run)["state"]["iteration"] == 0  # phase 0's save, intact
+
