@@ -15,10 +15,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from omegaconf import DictConfig
 
 from pearl_fluid.config import to_yaml
+from pearl_fluid.envs.vector import BatchedEnv
 from pearl_fluid.train import checkpoint as ck_io
 from pearl_fluid.train.evaluation import evaluate_adaptation, horizon_of
 from pearl_fluid.train.factories import (
@@ -31,6 +33,24 @@ from pearl_fluid.train.factories import (
 )
 from pearl_fluid.train.logging import RunLogger
 from pearl_fluid.train.rollout import Trajectory, infer_z, run_episodes
+
+
+def can_render(env: BatchedEnv) -> bool:
+    """Whether env 0 of a batched env draws frames: its class implements ``render(i)`` and,
+    for a batch of Gymnasium envs, the first env (unwrapped) implements ``render()``.
+
+    Args:
+        env: the run's batched env.
+
+    Returns:
+        False for an env whose ``render`` is the base class's (which only raises).
+    """
+    if type(env).render is BatchedEnv.render:
+        return False
+    inner = getattr(env, "envs", None)
+    if inner:
+        return type(inner[0].unwrapped).render is not gym.Env.render
+    return True
 
 
 @dataclass
@@ -229,8 +249,17 @@ class TrainingRun:
         return self.agent.update(batch, context)
 
     def evaluate(self, tasks: Sequence[Any], seed: int, split: str, **kw: Any) -> dict[str, Any]:
-        """The meta-test protocol on ``tasks`` (isolated random state)."""
+        """The meta-test protocol on ``tasks`` (isolated random state).
+
+        ``render=True`` keeps the frames of the filmed trajectory; on a family whose env cannot
+        render (no ``render()``, or one that returns no frame) the frames stay empty and a
+        one-line note says the video is skipped.
+        """
         tr = self.cfg.train
+        render = bool(kw.pop("render", False))
+        if render and not can_render(self.env):
+            render = False
+            self._note_no_video("its env has no render()")
         res = evaluate_adaptation(
             self.env,
             self.agent,
@@ -243,12 +272,20 @@ class TrainingRun:
             seed=seed,
             oracle=bool(self.cfg.algo.oracle),
             split=split,
+            render=render,
             **kw,
         )
+        if res["frames"] and not all(isinstance(f, np.ndarray) for f in res["frames"]):
+            res["frames"] = []
+            self._note_no_video("its env's render() returned no frame")
         self.counters.eval_env_steps += res["env_steps"]
         self.counters.nonfinite += res["nonfinite"]
         self.counters.ball_exits += res["ball_exits"]
         return res
+
+    def _note_no_video(self, why: str) -> None:
+        name = self.cfg.task.name or self.cfg.task._target_
+        print(f"[pearl-fluid] no evaluation video: task family {name} {why}", flush=True)
 
     # ------------------------------------------------------------------------- checkpoints
     def payload(self, full: bool) -> dict[str, Any]:

@@ -354,3 +354,24 @@ def test_a_non_finite_loss_stops_the_run_by_name_and_keeps_the_checkpoint(tmp_pa
         meta_train(_cfg(run, "algo.reward_scale=1e30"))
     assert ck.load_checkpoint(run)["state"]["iteration"] == 0  # phase 0's save, intact
 
+
+def test_a_users_family_without_render_trains_and_skips_the_video(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    # No preset, logger.video on: the final evaluation films nothing and says so in one line.
+    run = tmp_path / "run"
+    summary = meta_train(
+        _cfg(
+            run,
+            "task.name=null",
+            "task._target_=tests.train.tiny_families:LineGoalFamily",
+            "logger.video=true",
+        )
+    )
+    assert summary["iterations"] == 2 and "video_mp4" not in summary
+    assert not (run / "eval_episode.mp4").exists()
+    notes = [line for line in capsys.readouterr().out.splitlines() if "no evaluation video" in line]
+    assert notes == [
+        "[pearl-fluid] no evaluation video: task family "
+        "tests.train.tiny_families:LineGoalFamily its env has no render()"
+    ]
