@@ -155,24 +155,29 @@ class LoggerConfig:
 
 @dataclass
 class TrainConfig:
-    """Meta-training schedule (PEARL's knobs, same names; see docs/pearl.md)."""
+    """Meta-training schedule (PEARL's knobs, same names; see docs/pearl.md).
 
-    num_iterations: int = 200  # outer iterations of Algorithm 1
-    num_initial_steps: int = 2000  # env steps per training task before training, z ~ prior
+    The defaults meta-train a cheap, point-like family (``task=point_goal``, horizon 20) in
+    minutes on a CPU: 12,000 gradient steps at meta-batch 8 x 128. oyster's schedule, ten times
+    longer with updates tens of times dearer, is ``experiment=oyster``.
+    """
+
+    num_iterations: int = 40  # outer iterations of Algorithm 1
+    num_initial_steps: int = 200  # env steps per training task before training, z ~ prior
     num_tasks_sample: int = 5  # training tasks whose data are refreshed per iteration
-    num_steps_prior: int = 400  # per sampled task: steps with z ~ prior (RL + encoder buffer)
+    num_steps_prior: int = 100  # per sampled task: steps with z ~ prior (RL + encoder buffer)
     num_steps_posterior: int = 0  # per sampled task: steps with z ~ posterior (both buffers)
-    num_extra_rl_steps_posterior: int = 600  # per sampled task: z ~ posterior, RL buffer only
-    num_train_steps_per_itr: int = 1000  # gradient steps per iteration
-    meta_batch: int = 16  # tasks per gradient step
-    batch_size: int = 256  # RL transitions per task per gradient step
+    num_extra_rl_steps_posterior: int = 100  # per sampled task: z ~ posterior, RL buffer only
+    num_train_steps_per_itr: int = 300  # gradient steps per iteration
+    meta_batch: int = 8  # tasks per gradient step
+    batch_size: int = 128  # RL transitions per task per gradient step
     embedding_batch_size: int = 64  # context transitions per task per gradient step
     update_post_train: int = 1  # trajectories between posterior updates while collecting
     # Posterior collections infer z before their first trajectory too. False = oyster: each
     # collection call starts from the prior and first infers after update_post_train
     # trajectories, so a posterior phase of ONE trajectory (BallLift) never uses the posterior.
     posterior_from_start: bool = False
-    replay_buffer_size: int = 1_000_000  # transitions kept per task (RL and encoder buffers)
+    replay_buffer_size: int = 50_000  # transitions kept per task (RL and encoder buffers)
     num_envs: int | None = None  # parallel envs of the batched env (None = num_tasks_sample)
     eval_every: int = 5  # iterations between evaluations (and the final iteration)
     num_eval_train_tasks: int = 5  # training tasks evaluated with the adaptation protocol

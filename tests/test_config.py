@@ -58,6 +58,40 @@ def test_defaults_are_pearl_on_point_goal_and_baselines_switch_context() -> None
     assert oracle.oracle is True and oracle.use_context is False
 
 
+OYSTER = {
+    "algo.hidden_sizes": [300, 300, 300],
+    "encoder.hidden_sizes": [200, 200, 200],
+    "train.num_iterations": 200,
+    "train.num_initial_steps": 2000,
+    "train.num_steps_prior": 400,
+    "train.num_extra_rl_steps_posterior": 600,
+    "train.num_train_steps_per_itr": 1000,
+    "train.meta_batch": 16,
+    "train.batch_size": 256,
+    "train.replay_buffer_size": 1_000_000,
+}
+
+
+def _values(cfg, keys) -> dict:
+    out = {}
+    for key in keys:
+        value = OmegaConf.select(cfg, key)
+        out[key] = list(value) if OmegaConf.is_list(value) else value
+    return out
+
+
+def test_oyster_preset_holds_pearls_scale_and_changes_nothing_else() -> None:
+    default, oyster = compose([]), compose(["experiment=oyster"])
+    assert _values(oyster, OYSTER) == OYSTER
+    assert _values(default, OYSTER) != OYSTER  # the schema is sized for a cheap family
+    for cfg in (default, oyster):
+        for key, value in OYSTER.items():
+            OmegaConf.update(cfg, key, value, merge=False)
+    assert default == oyster
+    # display trains nothing; its training settings are oyster's
+    assert _values(compose(["experiment=display"]), OYSTER) == OYSTER
+
+
 def test_quickstart_targets_ball_lift_on_the_cpu() -> None:
     cfg = compose(["experiment=quickstart"])
     assert cfg.task.name == "ball_lift" and cfg.sim.arch == "cpu"

@@ -8,6 +8,7 @@
 # Rates on the 2-core CPU (experiments/bench_display.py, docs/envs.md "Rendering, video,
 # human play"): the play loop runs slower than real time here, which a person can still steer.
 defaults:
+  - oyster  # pearl-fluid-train experiment=display trains at oyster's sizes
   - override /task: ball_lift
 
 sim:

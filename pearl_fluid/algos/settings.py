@@ -203,7 +203,8 @@ def setting(
 class AgentConfig:
     """Hyperparameters of :class:`pearl_fluid.algos.pearl.PEARLAgent` (and of the ``algo`` and
     ``encoder`` config sections). Defaults are PEARL's published values (oyster's
-    ``configs/default.py``) unless a doc line says otherwise.
+    ``configs/default.py``) except the network widths, which are sized to train a cheap,
+    point-like family in minutes on a CPU (oyster's are ``conf/experiment/oyster.yaml``).
     """
 
     latent_dim: int = setting(
@@ -214,14 +215,14 @@ class AgentConfig:
         architecture=True,
     )
     hidden_sizes: Sequence[int] = setting(
-        (300, 300, 300),
+        (128, 128),
         SIZES,
-        "hidden widths of the policy, Q and V networks (oyster net_size 300, three layers)",
+        "hidden widths of the policy, Q and V networks (oyster: 300, 300, 300)",
         "algo.hidden_sizes",
         architecture=True,
     )
     encoder_hidden_sizes: Sequence[int] = setting(
-        (200, 200, 200),
+        (128, 128),
         SIZES,
         "hidden widths of the context encoder (oyster: 200, 200, 200)",
         "encoder.hidden_sizes",

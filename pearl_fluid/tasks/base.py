@@ -155,7 +155,9 @@ class TaskFamily:
         oracle_dim: length P of ``oracle_features(task)``.
         requires_sim: the family's envs step the Taichi simulator (``pearl_fluid.sim``), so
             the entry points initialise Taichi (from the ``sim`` config section) before they
-            build an env. False for families of plain NumPy / Gymnasium envs.
+            build an env. False for families of plain NumPy / Gymnasium envs. The entry points
+            build the family to ask, before Taichi runs: a family's constructor must not touch
+            the simulator (solvers are built in ``make_env`` / ``make_vector_env``).
     """
 
     name: str = ""
