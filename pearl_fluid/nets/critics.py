@@ -2,7 +2,9 @@
 
 The latent task variable ``z`` (PEARL) is simply concatenated to the input; with
 ``latent_dim = 0`` the critics are those of plain SAC. ``layer_norm=True`` puts a LayerNorm
-after each hidden linear layer, before the ReLU (``algo.critic_layer_norm``).
+after each hidden linear layer, before the ReLU (``algo.critic_layer_norm``);
+``batch_renorm=True`` batch-renormalises the twin Q networks' input and hidden layers instead
+(CrossQ, ``algo.sac_variant=crossq``).
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ class TwinQNetwork(nn.Module):
         hidden_sizes: widths of each member's hidden layers.
         num_members: number of Q networks (2 = clipped double Q).
         layer_norm: LayerNorm after each hidden linear layer of every member.
+        batch_renorm: batch renormalisation of the input and each hidden layer (CrossQ;
+            :class:`EnsembleMLP`); excludes ``layer_norm``.
     """
 
     def __init__(
@@ -46,6 +50,7 @@ class TwinQNetwork(nn.Module):
         hidden_sizes: Sequence[int],
         num_members: int = 2,
         layer_norm: bool = False,
+        batch_renorm: bool = False,
     ) -> None:
         super().__init__()
         self.obs_dim = check_dim(obs_dim, "obs_dim")
@@ -57,6 +62,7 @@ class TwinQNetwork(nn.Module):
             1,
             hidden_sizes,
             layer_norm=layer_norm,
+            batch_renorm=batch_renorm,
         )
 
     @property

@@ -16,6 +16,8 @@ gradient to the member attaining the minimum (ties share it equally).
 Both networks optionally put a LayerNorm (with learned gain and bias) after each hidden linear
 layer, before the ReLU (``layer_norm=True``; ``algo.critic_layer_norm`` for the critics).
 Without it they hold exactly the parameters and compute exactly the values they always did.
+The ensemble can instead batch-renormalise its input and each hidden pre-activation
+(``batch_renorm=True``, CrossQ's critics; :mod:`pearl_fluid.nets.batch_renorm`).
 """
 
 from __future__ import annotations
@@ -28,9 +30,13 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from pearl_fluid.nets.batch_renorm import batch_renorm as _batch_renorm
+
 #: Half-width of the uniform initialisation of output layers (rlkit/oyster's ``init_w``): small
 #: initial outputs keep the first critic targets and policy means near zero.
 OUTPUT_INIT_SCALE = 3e-3
+#: Weight of a batch's statistics in the running ones (CrossQ's Flax momentum 0.99).
+RENORM_MOMENTUM = 0.01
 
 
 def check_sizes(hidden_sizes: Sequence[int], name: str = "hidden_sizes") -> tuple[int, ...]:
@@ -220,6 +226,13 @@ class EnsembleMLP(nn.Module):
         output_init_scale: as in :class:`MLP`.
         layer_norm: as in :class:`MLP`, one LayerNorm per member and hidden layer; its gains
             and biases are stacked as ``norm_weights[l]`` and ``norm_biases[l]`` (K, out_l).
+        batch_renorm: batch renormalisation of the input and of each hidden pre-activation,
+            per member (gains ``renorm_weights[l]``, shifts ``renorm_biases[l]``, running
+            statistics in the buffers ``renorm_mean_<l>`` / ``renorm_var_<l>``, l = 0 the
+            input). In training mode a forward pass normalises with its batch's statistics
+            (corrected within ``renorm_limits`` = (r_max, d_max), (1, 0) = batch norm until
+            the owner opens them) and updates the running ones; ``running_stats=True`` (and
+            eval mode) uses the running ones. Excludes ``layer_norm``.
     """
 
     def __init__(
@@ -230,8 +243,11 @@ class EnsembleMLP(nn.Module):
         hidden_sizes: Sequence[int] = (256, 256),
         output_init_scale: float | None = OUTPUT_INIT_SCALE,
         layer_norm: bool = False,
+        batch_renorm: bool = False,
     ) -> None:
         super().__init__()
+        if layer_norm and batch_renorm:
+            raise ValueError("layer_norm and batch_renorm exclude each other; choose one")
         self.num_members = check_dim(num_members, "num_members")
         self.in_dim = check_dim(in_dim, "in_dim")
         self.out_dim = check_dim(out_dim, "out_dim")
@@ -263,9 +279,21 @@ class EnsembleMLP(nn.Module):
             self.norm_biases = nn.ParameterList(
                 nn.Parameter(torch.zeros(k, h)) for h in self.hidden_sizes
             )
+        self.batch_renorm = bool(batch_renorm)
+        self.renorm_limits = (1.0, 0.0)
+        if self.batch_renorm:
+            normed = (self.in_dim, *self.hidden_sizes)
+            self.renorm_weights = nn.ParameterList(nn.Parameter(torch.ones(k, w)) for w in normed)
+            self.renorm_biases = nn.ParameterList(nn.Parameter(torch.zeros(k, w)) for w in normed)
+            for i, w in enumerate(normed):
+                self.register_buffer(f"renorm_mean_{i}", torch.zeros(k, w))
+                self.register_buffer(f"renorm_var_{i}", torch.ones(k, w))
 
     def forward(
-        self, x: torch.Tensor | Sequence[torch.Tensor], detach_params: bool = False
+        self,
+        x: torch.Tensor | Sequence[torch.Tensor],
+        detach_params: bool = False,
+        running_stats: bool = False,
     ) -> torch.Tensor:
         """Evaluate all members on the same input.
 
@@ -274,6 +302,8 @@ class EnsembleMLP(nn.Module):
                 shapes (N, in_i) with ``sum_i in_i = in_dim`` (equal to their concatenation;
                 cheaper when only some blocks need a gradient).
             detach_params: use detached weights, so gradients reach ``x`` but no parameter.
+            running_stats: batch renormalisation only: normalise with the running statistics
+                and leave them unchanged (as in eval mode).
 
         Returns:
             Outputs of every member, shape (K, N, out_dim).
@@ -290,6 +320,9 @@ class EnsembleMLP(nn.Module):
             )
         ws = [w.detach() if detach_params else w for w in self.weights]
         bs = [b.detach() if detach_params else b for b in self.biases]
+        if self.batch_renorm:
+            x = blocks[0] if len(blocks) == 1 else torch.cat(blocks, dim=-1)
+            return self._renorm_forward(x, ws, bs, detach_params, running_stats)
         norms: list[tuple[torch.Tensor, torch.Tensor]] = []
         if self.layer_norm:
             norms = [
@@ -298,6 +331,30 @@ class EnsembleMLP(nn.Module):
             ]
         out = _ensemble_forward(blocks, ws, bs, norms)
         return out.to(blocks[0].dtype)  # float32 out of a bf16-autocast forward
+
+    def _renorm_forward(
+        self,
+        x: torch.Tensor,
+        ws: Sequence[torch.Tensor],
+        bs: Sequence[torch.Tensor],
+        detach_params: bool,
+        running_stats: bool,
+    ) -> torch.Tensor:
+        """The batch-renormalised members as batched products: (K, N, out)."""
+        training = self.training and not running_stats
+        r_max, d_max = self.renorm_limits
+
+        def norm(h: torch.Tensor, i: int) -> torch.Tensor:
+            gain, shift = self.renorm_weights[i], self.renorm_biases[i]
+            if detach_params:
+                gain, shift = gain.detach(), shift.detach()
+            mean, var = getattr(self, f"renorm_mean_{i}"), getattr(self, f"renorm_var_{i}")
+            return _batch_renorm(h, mean, var, gain, shift, training, RENORM_MOMENTUM, r_max, d_max)
+
+        h = norm(x.unsqueeze(0).expand(self.num_members, -1, -1), 0)
+        for i, (w, b) in enumerate(zip(ws[:-1], bs[:-1])):
+            h = norm(torch.baddbmm(b, h, w), i + 1).relu()
+        return torch.baddbmm(bs[-1], h, ws[-1]).to(x.dtype)
 
     def min_detached(self, x: torch.Tensor | Sequence[torch.Tensor]) -> torch.Tensor:
         """Minimum over the members with the parameters as constants (gradient to ``x`` only):
@@ -314,4 +371,6 @@ class EnsembleMLP(nn.Module):
         """
         if self.out_dim != 1:
             raise ValueError(f"min_detached needs out_dim = 1, this ensemble has {self.out_dim}")
-        return self(x, detach_params=True).amin(dim=0)
+        # Batch-renormalised critics are read with their running statistics here, so the
+        # policy's batch neither normalises nor shifts them.
+        return self(x, detach_params=True, running_stats=True).amin(dim=0)

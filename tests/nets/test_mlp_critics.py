@@ -268,3 +268,29 @@ def test_layer_norm_makes_the_critics_invariant_to_the_hidden_scale() -> None:
         v.net.hidden[0].bias.mul_(10.0)
     torch.testing.assert_close(q(obs, act), q0, rtol=1e-4, atol=1e-6)
     torch.testing.assert_close(v(obs), v0, rtol=1e-4, atol=1e-6)
+
+
+def test_batch_renorm_ensemble_is_per_member_batch_norm_and_keeps_running_stats() -> None:
+    """Limits (1, 0): each member is Linear -> BatchNorm -> ReLU after a BatchNorm of the input;
+    training passes update the running statistics, ``running_stats=True`` reads them."""
+    torch.manual_seed(0)
+    net = EnsembleMLP(2, 3, 1, (8,), batch_renorm=True)
+    x = torch.randn(32, 3) * 2 + 1
+    out = net(x)
+    for k in range(2):
+        h = torch.nn.functional.batch_norm(x, None, None, training=True, eps=1e-3)
+        h = h @ net.weights[0][k] + net.biases[0][k]
+        h = torch.nn.functional.batch_norm(h, None, None, training=True, eps=1e-3).relu()
+        torch.testing.assert_close(out[k], h @ net.weights[1][k] + net.biases[1][k])
+    moved = net.renorm_mean_0.clone()
+    torch.testing.assert_close(moved[0], 0.01 * x.mean(0))
+    frozen = net(x, running_stats=True)
+    torch.testing.assert_close(net.renorm_mean_0, moved)  # not updated
+    assert not torch.allclose(frozen, out)
+    assert {"renorm_mean_0", "renorm_var_1"} <= set(net.state_dict())
+    with torch.no_grad():
+        mins = net.min_detached(x)
+    torch.testing.assert_close(net.renorm_mean_0, moved)  # the policy loss leaves them alone
+    torch.testing.assert_close(mins, frozen.amin(0))
+    with pytest.raises(ValueError, match="exclude each other"):
+        EnsembleMLP(2, 3, 1, (8,), layer_norm=True, batch_renorm=True)
