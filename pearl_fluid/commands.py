@@ -44,18 +44,21 @@ def play_command(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--replay", default=None, help="episode.npz to replay instead of playing")
     parser.add_argument("--video", default=None, help="video path for --replay")
     parser.add_argument("--arch", choices=("cpu", "cuda", "auto"), default="cpu")
+    parser.add_argument("--threads", type=int, default=0, help="Taichi CPU threads (0 = all)")
     args = parser.parse_args(argv)
+    if args.threads < 0:
+        parser.error(f"--threads must be >= 0, got {args.threads}")
 
     from pearl_fluid.tasks import make_task_family
 
-    if args.family == "ball_lift":
-        from pearl_fluid.sim.runtime import ensure_taichi
-
-        ensure_taichi(args.arch)
     spec: dict[str, Any] = {"name": args.family}
     if args.max_episode_steps is not None:
         spec["max_episode_steps"] = args.max_episode_steps
     family = make_task_family(spec)
+    if family.requires_sim:
+        from pearl_fluid.sim.runtime import ensure_taichi
+
+        ensure_taichi(args.arch, threads=args.threads)
     task = family.sample(args.task_index + 1, args.split, args.task_seed)[args.task_index]
     env = family.make_env(task)
     if args.replay:
@@ -84,12 +87,17 @@ def controllers_command(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--search-steps", type=int, default=None, help="constant: steps/point")
     parser.add_argument("--out-dir", default="outputs/controllers")
     parser.add_argument("--arch", choices=("cpu", "cuda", "auto"), default="cpu")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="Taichi CPU threads (0 = all; 1 = repeatable)"
+    )
     args = parser.parse_args(argv)
+    if args.threads < 0:
+        parser.error(f"--threads must be >= 0, got {args.threads}")
 
     from pearl_fluid.sim.runtime import ensure_taichi
     from pearl_fluid.tasks import make_task_family
 
-    ensure_taichi(args.arch)
+    ensure_taichi(args.arch, threads=args.threads)
     family = make_task_family("ball_lift")
     task = family.sample(args.task_index + 1, args.split, args.task_seed)[args.task_index]
     env = family.make_env(task)
