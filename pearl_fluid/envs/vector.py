@@ -238,3 +238,21 @@ class SyncBatchedEnv(BatchedEnv):
             for env in self.envs:
                 env.close()
             self._closed = True
+
+
+def can_render(env: BatchedEnv) -> bool:
+    """Whether env 0 of a batched env draws frames: its class implements ``render(i)`` and,
+    for a batch of Gymnasium envs, the first env (unwrapped) implements ``render()``.
+
+    Args:
+        env: a batched env.
+
+    Returns:
+        False for an env whose ``render`` is the base class's (which only raises).
+    """
+    if type(env).render is BatchedEnv.render:
+        return False
+    inner = getattr(env, "envs", None)
+    if inner:
+        return type(inner[0].unwrapped).render is not gym.Env.render
+    return True

@@ -27,8 +27,8 @@ ARCHS = ("auto", "cpu", "cuda")
 NOT_INITIALISED = (
     "Taichi is not initialised: call pearl_fluid.sim.runtime.init_taichi(arch, threads, seed, "
     "debug, default_fp) before building a Solver or a simulated env (the entry points "
-    "pearl-fluid-train, -test, -render and -play do it from the sim.* settings; tests request "
-    "the taichi_cpu fixture)"
+    "pearl-fluid-train, -test, -render and -play do it from the sim.* settings for a task family "
+    "whose class sets requires_sim = True; tests request the taichi_cpu fixture)"
 )
 
 

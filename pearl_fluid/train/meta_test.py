@@ -14,6 +14,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from pearl_fluid.config import validate
+from pearl_fluid.envs.vector import can_render
 from pearl_fluid.envs.video import write_video
 from pearl_fluid.tasks import TaskFamily
 from pearl_fluid.train import checkpoint as ckpt_io
@@ -180,7 +181,7 @@ def meta_test(
             oracle=bool(run_cfg.algo.oracle),
             deterministic=bool(mt.deterministic),
             split=split,
-            render=bool(cfg.logger.video),
+            render=bool(cfg.logger.video) and can_render(env),
         )
     finally:
         env.close()

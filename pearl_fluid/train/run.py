@@ -15,12 +15,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from omegaconf import DictConfig
 
 from pearl_fluid.config import to_yaml
-from pearl_fluid.envs.vector import BatchedEnv
+from pearl_fluid.envs.vector import can_render
 from pearl_fluid.train import checkpoint as ck_io
 from pearl_fluid.train.evaluation import evaluate_adaptation, horizon_of
 from pearl_fluid.train.factories import (
@@ -33,24 +32,6 @@ from pearl_fluid.train.factories import (
 )
 from pearl_fluid.train.logging import RunLogger
 from pearl_fluid.train.rollout import Trajectory, infer_z, run_episodes
-
-
-def can_render(env: BatchedEnv) -> bool:
-    """Whether env 0 of a batched env draws frames: its class implements ``render(i)`` and,
-    for a batch of Gymnasium envs, the first env (unwrapped) implements ``render()``.
-
-    Args:
-        env: the run's batched env.
-
-    Returns:
-        False for an env whose ``render`` is the base class's (which only raises).
-    """
-    if type(env).render is BatchedEnv.render:
-        return False
-    inner = getattr(env, "envs", None)
-    if inner:
-        return type(inner[0].unwrapped).render is not gym.Env.render
-    return True
 
 
 @dataclass

@@ -375,3 +375,6 @@ def test_a_users_family_without_render_trains_and_skips_the_video(
         "[pearl-fluid] no evaluation video: task family "
         "tests.train.tiny_families:LineGoalFamily its env has no render()"
     ]
+    # The meta-test of its checkpoint, video on, skips the film the same way.
+    out = meta_test(_cfg(tmp_path / "mt", "logger.video=true"), checkpoint=run)
+    assert "video" not in out and not (tmp_path / "mt" / "meta_test_episode.mp4").exists()
