@@ -28,7 +28,8 @@ against the float32 peak, so it can exceed 100 %. ``--no-bf16`` skips them.
 
 The variants: ``pf v_target`` is PEARL's SAC (V target network, reward scale 5 = entropy
 temperature 0.2, policy mean/std regularizers 1e-3); ``pf twin_auto`` is SAC v2 like SB3
-(twin target critics, automatic temperature, reward scale 1, no regularizers).
+(twin target critics, automatic temperature, reward scale 1, no regularizers); ``pf crossq``
+is CrossQ on the same settings (batch-renormalised critics, no target networks).
 
 Absolute rates depend on the machine and its load (the 2-core CI box is shared); ratios are
 measured in the same run.
@@ -272,6 +273,19 @@ def main() -> None:
             "pf twin_auto",
             AgentConfig(
                 sac_variant="twin_target_auto_alpha",
+                reward_scale=1.0,
+                policy_mean_reg=0.0,
+                policy_std_reg=0.0,
+                **common,
+            ),
+            args.steps,
+            args.seed,
+            args.device,
+        ),
+        PFLearner(
+            "pf crossq",
+            AgentConfig(
+                sac_variant="crossq",
                 reward_scale=1.0,
                 policy_mean_reg=0.0,
                 policy_std_reg=0.0,

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from pearl_fluid.algos import losses
-from pearl_fluid.algos.sac import SACNetworks, lerp_targets, sac_losses
+from pearl_fluid.algos.sac import SACNetworks, lerp_targets, renorm_limits, sac_losses
 from pearl_fluid.algos.settings import ARCHITECTURE_FIELDS, MATMUL_DTYPES, AgentConfig
 from pearl_fluid.data.buffer import NStepBatch, TransitionBatch
 from pearl_fluid.nets.encoder import GaussianContextEncoder, GaussianPosterior
@@ -375,6 +375,8 @@ class PEARLAgent:
         dev = self.device
         flat = tuple(x.to(dev, torch.float32).reshape(n, -1) for x in batch)
         noise = self._draw_noise(t, n)
+        if self.nets.variant == "crossq":
+            self.nets.qf.net.renorm_limits = renorm_limits(self.num_updates)
         autocast_dtype = AUTOCAST_DTYPES[self.cfg.matmul_dtype]
         with _compiling_outside_ci(self.cfg.compile):
             with torch.autocast(
@@ -400,7 +402,7 @@ class PEARLAgent:
         eps_z = next_pi = None
         if self.encoder is not None and self.cfg.use_information_bottleneck:
             eps_z = torch.randn((t, self.latent_dim), generator=g, device=dev)
-        if self.nets.variant == "twin_target_auto_alpha":
+        if self.nets.variant in ("twin_target_auto_alpha", "crossq"):
             next_pi = torch.randn((n, self.action_dim), generator=g, device=dev)
         pi = torch.randn((n, self.action_dim), generator=g, device=dev)
         return eps_z, next_pi, pi

@@ -8,6 +8,13 @@
 - ``"twin_target_auto_alpha"`` (SAC v2, Haarnoja et al. 2018b): twin Polyak-averaged target Q,
   ``y = s_r r + gamma (1 - d) (min Q_bar(s', a') - alpha log pi(a' | s'))``, no V network, and
   ``alpha`` tuned so the policy entropy tracks ``H_target = -A``.
+- ``"crossq"`` (CrossQ, Bhatt et al. ICLR 2024): SAC v2 without target networks. The twin Q
+  networks batch-renormalise their input and hidden layers, and ``Q(s, a)`` and ``Q(s', a')``
+  are one forward pass over the joined batch, so both are normalised with the same
+  statistics; the target is the (detached) second half, ``y = s_r r + gamma (1 - d)
+  (min Q(s', a') - alpha log pi(a' | s'))``. The policy loss reads the critics with their
+  running statistics. Kept from SAC v2 here: one policy step per critic step and the
+  optimizer's defaults (CrossQ delays the policy by 3 and uses Adam's beta_1 = 0.5).
 
 :func:`sac_losses` evaluates every loss of one step at the same parameters, with gradient
 isolation built in (each loss reaches only its own network): the caller sums them and takes
@@ -26,6 +33,7 @@ from torch import nn
 
 from pearl_fluid.algos import losses
 from pearl_fluid.algos.settings import SAC_VARIANTS
+from pearl_fluid.nets.batch_renorm import D_MAX, R_MAX
 from pearl_fluid.nets.critics import TwinQNetwork, VNetwork
 from pearl_fluid.nets.policy import TanhGaussianPolicy
 
@@ -66,16 +74,30 @@ def lerp_targets(
             t.lerp_(o, tau)
 
 
+#: CrossQ: updates with the batch-renormalisation clips closed (r_max = 1, d_max = 0, i.e.
+#: batch norm) while the running statistics settle; at momentum 0.01 they follow the data
+#: within a few hundred updates, so 5000 leaves them settled before the clips open.
+RENORM_WARMUP_UPDATES = 5000
+
+
+def renorm_limits(num_updates: int) -> tuple[float, float]:
+    """(r_max, d_max) of CrossQ's critics after ``num_updates`` updates: batch norm during
+    the warm-up, then Ioffe's and CrossQ's limits (3, 5)."""
+    return (1.0, 0.0) if num_updates < RENORM_WARMUP_UPDATES else (R_MAX, D_MAX)
+
+
 class SACNetworks(nn.Module):
     """The networks of one SAC learner (latent-conditioned when ``latent_dim > 0``).
 
     Attributes:
         policy: :class:`TanhGaussianPolicy` on ``[s, z]``.
         qf: :class:`TwinQNetwork` ``Q_{1,2}(s, a, z)``.
-        qf_target: Polyak copy of ``qf`` (``"twin_target_auto_alpha"`` only, else ``None``).
+        qf_target: Polyak copy of ``qf`` (``"twin_target_auto_alpha"`` only, else ``None``;
+            ``"crossq"`` has no target network).
         vf: :class:`VNetwork` ``V(s, z)`` (``"v_target"`` only, else ``None``).
         vf_target: Polyak copy of ``vf`` (``"v_target"`` only, else ``None``).
-        log_alpha: learnable log temperature (``"twin_target_auto_alpha"`` only, else ``None``).
+        log_alpha: learnable log temperature (``"twin_target_auto_alpha"`` and ``"crossq"``,
+            else ``None``).
 
     Args:
         obs_dim: ``D``.
@@ -85,7 +107,8 @@ class SACNetworks(nn.Module):
         variant: one of :data:`SAC_VARIANTS`.
         init_alpha: initial temperature of the auto-tuned variant.
         critic_layer_norm: LayerNorm after each hidden linear layer of the Q and V networks
-            (and their targets); the policy has none.
+            (and their targets); the policy has none. Not with ``"crossq"``, whose critics
+            are batch-renormalised.
     """
 
     def __init__(
@@ -103,10 +126,19 @@ class SACNetworks(nn.Module):
             raise ValueError(f"sac_variant must be one of {SAC_VARIANTS}, got {variant!r}")
         if not init_alpha > 0:
             raise ValueError(f"init_alpha must be > 0, got {init_alpha}")
+        if variant == "crossq" and critic_layer_norm:
+            raise ValueError("critic_layer_norm does not apply to crossq (batch-renormalised)")
         self.variant = variant
         self.policy = TanhGaussianPolicy(obs_dim + latent_dim, action_dim, hidden_sizes)
         ln = bool(critic_layer_norm)
-        self.qf = TwinQNetwork(obs_dim, action_dim, latent_dim, hidden_sizes, layer_norm=ln)
+        self.qf = TwinQNetwork(
+            obs_dim,
+            action_dim,
+            latent_dim,
+            hidden_sizes,
+            layer_norm=ln,
+            batch_renorm=variant == "crossq",
+        )
         self.qf_target: TwinQNetwork | None = None
         self.vf: VNetwork | None = None
         self.vf_target: VNetwork | None = None
@@ -116,6 +148,8 @@ class SACNetworks(nn.Module):
             self.vf_target = VNetwork(obs_dim, latent_dim, hidden_sizes, layer_norm=ln)
             self.vf_target.load_state_dict(self.vf.state_dict())
             self.vf_target.requires_grad_(False)
+        elif variant == "crossq":
+            self.log_alpha = nn.Parameter(torch.tensor(float(init_alpha)).log())
         else:
             self.qf_target = TwinQNetwork(
                 obs_dim, action_dim, latent_dim, hidden_sizes, layer_norm=ln
@@ -128,6 +162,8 @@ class SACNetworks(nn.Module):
         """(target parameters, online parameters) for :func:`polyak_update`."""
         if self.variant == "v_target":
             return list(self.vf_target.parameters()), list(self.vf.parameters())
+        if self.variant == "crossq":
+            return [], []
         return list(self.qf_target.parameters()), list(self.qf.parameters())
 
 
@@ -191,24 +227,39 @@ def sac_losses(
     obs_zd = _cat(obs, z_d)
     metrics: losses.Metrics = {}
     out: dict[str, torch.Tensor] = {}
-    auto_alpha = nets.variant == "twin_target_auto_alpha"
+    auto_alpha = nets.variant in ("twin_target_auto_alpha", "crossq")
     alpha = nets.log_alpha.detach().exp() if auto_alpha else 1.0
 
-    # Critic target (constant).
+    # Critic prediction and its (constant) target. The critic loss is the only one through
+    # which z (and so the encoder) receives gradient.
     gamma = discount if discounts is None else discounts
-    with torch.no_grad():
-        if auto_alpha:
+    if nets.variant == "crossq":
+        with torch.no_grad():
             nxt = nets.policy(_cat(next_obs, z_d), generator=generator, noise=next_pi_noise)
-            next_q = nets.qf_target(next_obs, nxt.action, z_d)
-            y = losses.twin_target_backup(
-                rewards, terminals, next_q, nxt.log_prob, alpha, gamma, reward_scale
-            )
-        else:
-            next_v = nets.vf_target(next_obs, z_d)
-            y = losses.value_target_backup(rewards, terminals, next_v, gamma, reward_scale)
-
-    # Critic: the only loss through which z (and so the encoder) receives gradient.
-    out["qf"], m = losses.twin_q_loss(nets.qf(obs, actions, z), y)
+        # One pass over [s; s'] so both halves share the batch-renormalisation statistics.
+        n = obs.shape[0]
+        both = nets.qf(
+            torch.cat((obs, next_obs)),
+            torch.cat((actions, nxt.action)),
+            None if z is None else torch.cat((z, z_d)),
+        )
+        q_pred = both[:, :n]
+        y = losses.twin_target_backup(
+            rewards, terminals, both[:, n:].detach(), nxt.log_prob, alpha, gamma, reward_scale
+        )
+    else:
+        with torch.no_grad():
+            if auto_alpha:
+                nxt = nets.policy(_cat(next_obs, z_d), generator=generator, noise=next_pi_noise)
+                next_q = nets.qf_target(next_obs, nxt.action, z_d)
+                y = losses.twin_target_backup(
+                    rewards, terminals, next_q, nxt.log_prob, alpha, gamma, reward_scale
+                )
+            else:
+                next_v = nets.vf_target(next_obs, z_d)
+                y = losses.value_target_backup(rewards, terminals, next_v, gamma, reward_scale)
+        q_pred = nets.qf(obs, actions, z)
+    out["qf"], m = losses.twin_q_loss(q_pred, y)
     metrics.update(m)
 
     # Policy: critics with detached weights, so only the policy gets this gradient (and the

@@ -25,7 +25,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-SAC_VARIANTS = ("v_target", "twin_target_auto_alpha")  # pearl_fluid.algos.sac
+SAC_VARIANTS = ("v_target", "twin_target_auto_alpha", "crossq")  # pearl_fluid.algos.sac
 MATMUL_DTYPES = ("float32", "bfloat16")  # matrix-product dtype of the update's forward pass
 # Largest n of the n-step critic target. The replay buffer serves n-step batches up to its own
 # ``pearl_fluid.data.buffer.MAX_N_STEP``; tests check that the two agree.
@@ -256,7 +256,8 @@ class AgentConfig:
     sac_variant: str = setting(
         "v_target",
         one_of(*SAC_VARIANTS),
-        '"v_target" (PEARL: twin Q + V target) or "twin_target_auto_alpha" (SAC v2)',
+        '"v_target" (PEARL: twin Q + V target), "twin_target_auto_alpha" (SAC v2) or "crossq" '
+        "(batch-renormalised twin Q, no target networks, auto alpha; Bhatt et al. 2024)",
         "algo.sac_variant",
         architecture=True,
     )
@@ -297,11 +298,11 @@ class AgentConfig:
     alpha_lr: float = setting(
         3e-4,
         POSITIVE,
-        "learning rate of log alpha (twin_target_auto_alpha only; SAC v2 / SB3)",
+        "learning rate of log alpha (twin_target_auto_alpha and crossq; SAC v2 / SB3)",
         "algo.alpha_lr",
     )
     init_alpha: float = setting(
-        1.0, POSITIVE, "initial temperature (twin_target_auto_alpha only; SB3)", "algo.init_alpha"
+        1.0, POSITIVE, "initial temperature (auto-alpha variants; SB3)", "algo.init_alpha"
     )
     target_entropy: float | None = setting(
         None,
@@ -377,6 +378,11 @@ CROSS_RULES: tuple[tuple[str, Callable[[Mapping[str, Any]], bool], str], ...] = 
         lambda v: not v["encoder_precision_rank"] or bool(v["use_information_bottleneck"]),
         "0 with {use_information_bottleneck}=false (a low-rank precision needs the Gaussian "
         "factors)",
+    ),
+    (
+        "critic_layer_norm",
+        lambda v: not (v["critic_layer_norm"] and v["sac_variant"] == "crossq"),
+        "false with {sac_variant}=crossq (its critics are batch-renormalised)",
     ),
 )
 

@@ -1,4 +1,4 @@
-"""Learning checks: SAC (both variants) solves a small point-reaching task, and the critic loss
+"""Learning checks: SAC (every variant) solves a small point-reaching task, and the critic loss
 alone teaches the context encoder to tell two tasks apart.
 
 The point task: position s in [-2, 2]^2 starts uniform in [-0.5, 0.5]^2, the action a in
@@ -40,7 +40,7 @@ def _episode(agent, starts, rng, buf=None, random_actions=False, deterministic=F
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("variant", ["v_target", "twin_target_auto_alpha"])
+@pytest.mark.parametrize("variant", ["v_target", "twin_target_auto_alpha", "crossq"])
 def test_sac_learns_point_reaching(variant: str) -> None:
     rng = np.random.default_rng(0)
     cfg = AgentConfig(latent_dim=0, hidden_sizes=(64, 64), sac_variant=variant, seed=0)

@@ -1,6 +1,7 @@
 """Sample-efficiency options of the agent: n-step critic targets (hand-computed targets for
 both SAC variants with a reward scale, one-step equivalence, updates from n-step batches) and
-LayerNorm critics (update, checkpoint round trip, architecture checks); config validation."""
+LayerNorm critics (update, checkpoint round trip, architecture checks); CrossQ (no targets,
+one pass over s and s', exact resume, the renorm warm-up); config validation."""
 
 from __future__ import annotations
 
@@ -151,3 +152,66 @@ def test_bad_settings_are_named() -> None:
         _agent(n_step=2.0)
     with pytest.raises(TypeError, match="critic_layer_norm must be a bool"):
         _agent(critic_layer_norm=1)
+
+
+# ------------------------------------------------------------------------------- CrossQ
+def test_crossq_has_no_target_networks_and_batch_renormalised_critics() -> None:
+    nets = SACNetworks(D, A, 0, (16,), "crossq")
+    assert nets.qf_target is None and nets.vf is None and nets.vf_target is None
+    assert nets.log_alpha is not None and nets.qf.net.batch_renorm
+    assert nets.target_pairs() == ([], [])
+    with pytest.raises(ValueError, match="crossq"):
+        SACNetworks(D, A, 0, (16,), "crossq", critic_layer_norm=True)
+
+
+def test_crossq_target_is_the_joint_pass_over_s_and_s_next() -> None:
+    """Q(s, a) and Q(s', a') come from one pass over the joined batch: the target equals the
+    hand-made backup from that pass, and the running statistics moved toward the joined
+    batch's (not s's alone)."""
+    torch.manual_seed(0)
+    nets = SACNetworks(D, A, 0, (16,), "crossq")
+    n = 6
+    obs, next_obs = torch.randn(n, D), torch.randn(n, D) + 3.0
+    actions = torch.rand(n, A) * 2 - 1
+    rewards, terminals = torch.randn(n, 1), torch.zeros(n, 1)
+    noise = torch.randn(n, A)
+    before = nets.qf.net.renorm_mean_0.clone()
+    _, m = sac_losses(
+        nets, obs, actions, rewards, next_obs, terminals, None, 0.9, 2.0, -2.0,
+        pi_noise=noise, next_pi_noise=noise,
+    )  # fmt: skip
+    moved = nets.qf.net.renorm_mean_0[0, :D] - before[0, :D]  # the observation columns
+    torch.testing.assert_close(moved, 0.01 * torch.cat((obs, next_obs)).mean(0))
+    for i in (0, 1):  # replay the pass from the initial statistics (the input and one layer)
+        nets.qf.net.get_buffer(f"renorm_mean_{i}").zero_()
+        nets.qf.net.get_buffer(f"renorm_var_{i}").fill_(1.0)
+    with torch.no_grad():
+        nxt = nets.policy(next_obs, noise=noise)
+        both = nets.qf(torch.cat((obs, next_obs)), torch.cat((actions, nxt.action)))
+        y = 2.0 * rewards + 0.9 * (both[:, n:].amin(0) - nets.log_alpha.exp() * nxt.log_prob)
+    torch.testing.assert_close(m["q/target_mean"], y.mean())
+
+
+@pytest.mark.parametrize("latent_dim", [5, 0])
+def test_crossq_updates_and_resumes_exactly(latent_dim: int, tmp_path) -> None:
+    buf = _buffer()
+    agent = _agent(sac_variant="crossq", latent_dim=latent_dim)
+    first = _steps(agent, buf, 3, seed=1)
+    assert all(np.isfinite(list(m.values())).all() for m in first)
+    assert "policy/alpha" in first[0]
+    torch.save(agent.state_dict(), tmp_path / "agent.pt")
+    again = _agent(sac_variant="crossq", latent_dim=latent_dim, seed=5)
+    again.load_state_dict(torch.load(tmp_path / "agent.pt", weights_only=True))
+    assert torch.equal(again.nets.qf.net.renorm_var_1, agent.nets.qf.net.renorm_var_1)
+    assert _steps(again, buf, 2, seed=2) == _steps(agent, buf, 2, seed=2)
+
+
+def test_crossq_opens_the_renorm_clips_after_its_warm_up() -> None:
+    from pearl_fluid.algos.sac import RENORM_WARMUP_UPDATES, renorm_limits
+
+    assert renorm_limits(0) == (1.0, 0.0) == renorm_limits(RENORM_WARMUP_UPDATES - 1)
+    assert renorm_limits(RENORM_WARMUP_UPDATES) == (3.0, 5.0)
+    agent = _agent(sac_variant="crossq")
+    agent.num_updates = RENORM_WARMUP_UPDATES
+    _steps(agent, _buffer(), 1, seed=0)
+    assert agent.nets.qf.net.renorm_limits == (3.0, 5.0)
