@@ -50,9 +50,11 @@ def batch_renorm(
     Returns:
         The normalised ``x``, same shape.
     """
+    dtype = x.dtype
+    x = x.float()  # statistics in float32, also when autocast runs the products in bf16
     if not training:
         x_hat = (x - running_mean.unsqueeze(-2)) * torch.rsqrt(running_var.unsqueeze(-2) + eps)
-        return x_hat * weight.unsqueeze(-2) + bias.unsqueeze(-2)
+        return (x_hat * weight.unsqueeze(-2) + bias.unsqueeze(-2)).to(dtype)
     mean = x.mean(dim=-2)
     var = x.var(dim=-2, unbiased=False)
     std = torch.sqrt(var + eps)
@@ -64,4 +66,4 @@ def batch_renorm(
         running_mean.lerp_(mean, momentum)
         running_var.lerp_(var * n / max(n - 1, 1), momentum)  # unbiased, as BatchNorm keeps it
     x_hat = (x - mean.unsqueeze(-2)) / std.unsqueeze(-2) * r.unsqueeze(-2) + d.unsqueeze(-2)
-    return x_hat * weight.unsqueeze(-2) + bias.unsqueeze(-2)
+    return (x_hat * weight.unsqueeze(-2) + bias.unsqueeze(-2)).to(dtype)

@@ -169,7 +169,7 @@ def test_act_posterior_and_prior() -> None:
     assert torch.equal(det.prior(2).var, torch.zeros(2, 5))
 
 
-@pytest.mark.parametrize("variant", ["v_target", "twin_target_auto_alpha"])
+@pytest.mark.parametrize("variant", ["v_target", "twin_target_auto_alpha", "crossq"])
 def test_bfloat16_matmuls_track_the_float32_update(variant: str) -> None:
     # Mixed precision: bf16 products, float32 weights / optimizer / losses. From the same seed
     # and batches the losses of the first updates agree to bf16 rounding, the float32 master
@@ -186,6 +186,15 @@ def test_bfloat16_matmuls_track_the_float32_update(variant: str) -> None:
     for name, w in p16.items():
         assert w.dtype == torch.float32, name
         step32, step16 = p32[name] - p0[name], w - p0[name]
+        # CrossQ's shifts that feed a batch renormalisation (the input's, and every hidden
+        # layer's bias) are subtracted again by it: their gradient is zero up to rounding, and
+        # Adam turns rounding into full steps.
+        hidden = len(a32.cfg.hidden_sizes)
+        cancelled = {"nets.qf.net.renorm_biases.0"} | {
+            f"nets.qf.net.biases.{i}" for i in range(hidden)
+        }
+        if variant == "crossq" and name in cancelled:
+            continue
         if step32.abs().max() > 0:
             assert torch.linalg.norm(step16 - step32) < 0.3 * torch.linalg.norm(step32), name
 
