@@ -2,9 +2,9 @@
 # BallLift study, GPU preset (experiments/ball_lift/README.md): the seed's scale. More
 # particles (a finer solver grid), the seed's ~1000-step episodes (40 s simulated), 40
 # training simulators stepped 8 at a time in one CUDA solver, oyster-sized networks and
-# batches. NOT TIMED: no GPU was lent to the task that wrote it; time one iteration first
+# batches. Its wall time is not measured yet (docs/results.md lists what ran where); time one
+# iteration before a sweep and read time/iteration_s in metrics.csv:
 #   pearl-fluid-train experiment=ball_lift_gpu train.num_iterations=1 train.eval_every=1
-# and read time/iteration_s in metrics.csv before a sweep.
 defaults:
   - override /task: ball_lift
   - override /algo: pearl
@@ -21,7 +21,7 @@ task:
   max_episode_steps: 1000  # 40 s simulated, as in the seed
 algo:
   hidden_sizes: [300, 300, 300]
-  kl_lambda: 1.0  # as the CPU preset (there 3 of 3 seeds learned, 0 of 2 at 0.1)
+  kl_lambda: 1.0  # as the CPU preset (docs/results_history.md, "Why PEARL did not learn")
 encoder:
   latent_dim: 5
   hidden_sizes: [200, 200, 200]
@@ -44,8 +44,8 @@ train:
   # One 1000-step trajectory per phase: under oyster's schedule the posterior phase would
   # run on the prior z (PEARL then never acts on an inferred z while training).
   posterior_from_start: true
-  # Half an update per collected env step (8 tasks x 2000 steps per iteration). On the CPU
-  # preset one update per step reached in 25 iterations what one per four reached in 60.
+  # Half an update per collected env step (8 tasks x 2000 steps per iteration): more updates
+  # per env step learned faster on the CPU preset (docs/results_history.md).
   num_train_steps_per_itr: 8000
   meta_batch: 16
   batch_size: 256

@@ -2,24 +2,19 @@
 # The cheap validation of the meta-RL stack (docs/pearl.md, "Validation"): PEARL's point robot
 # with a CPU budget of minutes. Compare algorithms with the same budget and evaluation:
 #   pearl-fluid-train -m experiment=point_goal algo=pearl,sac,sac_oracle
-# Deviations from oyster's point-robot settings, chosen for learning speed on a CPU (measured in
-# docs/pearl.md): 128x2 networks and a 128x2 encoder with meta-batch 8 x 128 (about 60 updates/s
-# on one thread here; oyster's 300x3 / 200x3 at 16 x 256: about 2), learning rate 1e-3
-# everywhere (oyster: 3e-4), a discount of 0.9 for the 20-step horizon, reward scale 10
-# (oyster: 100, which made the diagonal posterior's KL explode at this budget; with full-rank
-# factors 30 makes every algorithm faster and leaves the normalised score at 0.956, docs/pearl.md
-# "The remaining gap"), next observations in the
-# context, 100 initial steps per task, 80 iterations (24,000 updates). Kept from oyster: 80
-# training tasks (at 6,000 updates the held-out return was -15.8 with 20 tasks, -10.4 with 80),
-# the KL weight 0.1, and PEARL's Gaussian encoder: its prior samples are the exploration (the
-# deterministic encoder's prior is z = 0 for every task, so nothing explores). Added: full-rank
-# precisions in the encoder's factors (encoder.precision_rank = latent_dim; PEARL's factors are
-# diagonal and cannot express one transition's linear constraint on the goal; with them the
-# held-out return at 12,000 updates went from -5.96 to -5.25, docs/pearl.md "Encoder
-# precision"). The meta-test runs K = 8 trajectories, the first 4 with a fresh z ~ prior each
-# (num_exp_traj_eval, oyster uses 5 on its sparse point robot): the encoder is trained on
-# prior-z context, and a posterior of 4 exploration trajectories locates the goal far better
-# than one (measured in docs/pearl.md).
+# Where it departs from oyster's point-robot settings, and why (each measured in docs/pearl.md):
+# - 128 x 2 networks and encoder, meta-batch 8 x 128: tens of times cheaper per update than
+#   oyster's 300 x 3 / 200 x 3 at 16 x 256, which a CPU budget of minutes needs;
+# - learning rate 1e-3 everywhere (oyster: 3e-4) and discount 0.9 for the 20-step horizon;
+# - reward scale 10 (oyster: 100, which made the diagonal posterior's KL explode here);
+# - next observations in the context, 100 initial steps per task, 80 iterations;
+# - full-rank precisions in the encoder's factors (encoder.precision_rank = latent_dim): one
+#   transition constrains the goal along a line, which diagonal factors cannot express;
+# - the meta-test's first 4 of 8 trajectories each with a fresh z ~ prior
+#   (meta_test.num_exp_traj_eval; oyster uses 5 on its sparse point robot): the encoder is
+#   trained on prior-z context, and several exploration trajectories locate the goal.
+# Kept from oyster: 80 training tasks, the KL weight 0.1 and the Gaussian encoder (its prior
+# samples are the exploration; a deterministic encoder's prior z = 0 explores nothing).
 defaults:
   - override /task: point_goal
 
