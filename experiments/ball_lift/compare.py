@@ -84,7 +84,7 @@ def variant(run_dir: Path, summary: dict[str, Any]) -> str:
     suffix per change from ``REFERENCE`` (``-kl<lambda>`` for another KL weight, ``-state`` without
     the field, ``-pool`` for the pooled raw field, ``-upd<N>`` for another number of gradient
     steps per iteration, ``-it<N>`` for a budget other than the first preset's 25 iterations, e.g.
-    ``-it60`` for the CPU preset since session 7)."""
+    ``-it60`` for the 60-iteration CPU preset)."""
     algo = str(summary["algo"])
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     name = algo

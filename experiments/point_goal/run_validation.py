@@ -10,7 +10,7 @@ evaluation seeds; and prints the table of docs/pearl.md ("Validation"):
   and the held-out goals), the k = K mean of every training seed, and its spread;
 - the issue's target ("at least 90 % of the oracle") for negative returns in both readings: the
   normalised score (R - R_origin) / (R_oracle - R_origin) >= 0.9, R_origin = -20 (staying at
-  the origin for 20 steps at 1 m from the goal), the primary one since session 4 (it does not
+  the origin for 20 steps at 1 m from the goal), the primary one of the validation (it does not
   move with the SAC temperature, docs/pearl.md), and the cost ratio (PEARL >= oracle / 0.9, at
   most 1/0.9 of the oracle's cost), reported next to it.
 
