@@ -269,7 +269,10 @@ def summarize(data: Mapping[str, Mapping[str, list]], reps: int = 2000) -> dict[
     return report
 
 
-def _pct(t: Sequence[float]) -> str:
+def _pct(t: Sequence[float], runs: int) -> str:
+    """Point with its interval; a single run has none (the bootstrap resamples runs)."""
+    if runs < 2:
+        return f"{100 * t[0]:.1f} % (1 run)"
     return f"{100 * t[0]:.1f} % [{100 * t[1]:.1f}, {100 * t[2]:.1f}]"
 
 
@@ -280,10 +283,12 @@ def print_report(report: Mapping[str, Any]) -> None:
               "| within 5 cm | ball exits |")  # fmt: skip
         print("|---|---|---|---|---|---|---|")
         for c, row in g["controllers"].items():
-            print(f"| {c} | {row['runs']} | {_pct(row['last'])} | {_pct(row['first'])} | "
-                  f"{_pct(row['seed_last'])} | {100 * row['within']:.1f} % | "
+            n = row["runs"]
+            print(f"| {c} | {n} | {_pct(row['last'], n)} | {_pct(row['first'], n)} | "
+                  f"{_pct(row['seed_last'], n)} | {100 * row['within']:.1f} % | "
                   f"{100 * row['exited']:.0f} % |")  # fmt: skip
         for other, (m, lo, hi) in g["paired_pearl_minus"].items():
+            # An interval over tasks: valid with one run per controller too.
             print(f"\nPEARL minus {other}, per task: {100 * m:+.1f} [{100 * lo:+.1f}, "
                   f"{100 * hi:+.1f}] points of the maximum")  # fmt: skip
 
