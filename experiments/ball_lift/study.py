@@ -136,26 +136,30 @@ def run_controllers(args: argparse.Namespace) -> None:
         split, task_seed, params = GROUPS[group]
         family = make_family(args.horizon, **params)
         tasks = family.sample(args.tasks, split, task_seed)
+        # One batched env per group, its tasks switched per chunk (no recompilation).
+        venv = family.make_vector_env(tasks[: args.batch])
+        width = venv.num_envs
         for name in CONTROLLERS:
             path = out_dir / group / f"{name}.json"
             if path.exists():
                 continue
             rows = []  # (repeat, task) episodes
             for r in range(args.repeats):
-                for start in range(0, len(tasks), args.batch):
-                    chunk = tasks[start : start + args.batch]
-                    venv = family.make_vector_env(chunk)
+                for start in range(0, len(tasks), width):
+                    chunk = tasks[start : start + width]
+                    for i, task in enumerate(chunk + [chunk[-1]] * (width - len(chunk))):
+                        venv.set_task(i, task)
                     # The random controller restarts from each episode's reset seed; the PD
                     # controller reads env i of the batch.
-                    options = [{"index": i} if name == "pd" else {} for i in range(len(chunk))]
+                    options = [{"index": i} if name == "pd" else {} for i in range(width)]
                     ctrls = [MAKERS[name](env=venv, **o) for o in options]
-                    seeds = [100 * r + start + i for i in range(len(chunk))]
-                    eps = run_vector_episodes(ctrls, venv, seeds)
-                    venv.close()
+                    seeds = [100 * r + start + i for i in range(width)]
+                    eps = run_vector_episodes(ctrls, venv, seeds)[: len(chunk)]
                     rows += [_episode_row(ep) for ep in eps]
             write_json(path, {"controller": name, "group": group, "repeats": args.repeats,
                               "tasks": [t.as_dict() for t in tasks], "episodes": rows})  # fmt: skip
             print(f"[study] {group}/{name}: {len(rows)} episodes", flush=True)
+        venv.close()
 
 
 def _episode_row(ep: Mapping[str, Any]) -> dict[str, Any]:
