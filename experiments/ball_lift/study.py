@@ -46,6 +46,7 @@ import json
 import os
 import subprocess
 import sys
+import textwrap
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -305,7 +306,7 @@ def plot(data: Mapping[str, Mapping[str, list]], report: Mapping[str, Any], out:
 
     out.mkdir(parents=True, exist_ok=True)
     groups = list(report)
-    fig, axes = plt.subplots(1, len(groups), figsize=(3.2 * len(groups), 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(groups), figsize=(3.4 * len(groups), 3.6), squeeze=False)
     for ax, group in zip(axes[0], groups):
         rows = report[group]["controllers"]
         names = list(rows)
@@ -314,12 +315,12 @@ def plot(data: Mapping[str, Mapping[str, list]], report: Mapping[str, Any], out:
                 color="tab:blue", alpha=0.7, capsize=3)  # fmt: skip
         ax.set_xlim(0, 100)
         ax.set_xlabel("IQM return, % of the maximum")
-        ax.set_title(f"{group}\n{report[group]['caption']}", fontsize=7)
+        ax.set_title(f"{group}\n{textwrap.fill(report[group]['caption'], 42)}", fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "study_iqm.png", dpi=120)
     plt.close(fig)
     taus = np.linspace(0, 1, 51)
-    fig, axes = plt.subplots(1, len(groups), figsize=(3.2 * len(groups), 3.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(groups), figsize=(3.4 * len(groups), 3.6), squeeze=False)
     for ax, group in zip(axes[0], groups):
         scores = {c: score_matrix(r, "last") for c, r in data[group].items()}
         for c, (prof, band) in stats.performance_profiles(scores, taus).items():
@@ -327,7 +328,7 @@ def plot(data: Mapping[str, Mapping[str, list]], report: Mapping[str, Any], out:
             ax.fill_between(taus * 100, band[0], band[1], alpha=0.2)
         ax.set_xlabel("return tau, % of the maximum")
         ax.set_ylabel("fraction of runs x tasks > tau")
-        ax.set_title(f"{group}\n{report[group]['caption']}", fontsize=7)
+        ax.set_title(f"{group}\n{textwrap.fill(report[group]['caption'], 42)}", fontsize=7)
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "study_profiles.png", dpi=120)
