@@ -63,8 +63,8 @@ COLORS = {"pearl": "tab:blue", "pearl-old": "tab:purple", "sac": "tab:orange",
           "sac_oracle": "tab:green"}  # fmt: skip
 #: Colours of the other variants (dashed, see ``variant_styles``), none of them in ``COLORS``.
 EXTRA_COLORS = ("tab:red", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:gray")
-#: What the variant names are relative to: the CPU preset as the study first ran it
-#: (sessions 2-4). Fixed on purpose, so that a run keeps its name in docs/results_history.md
+#: What the variant names are relative to: release 0.1.0's first CPU preset (2026-12-13).
+#: Fixed on purpose, so that a run keeps its name in docs/results_history.md
 #: when the preset moves on (a KL weight of 1.0 makes its PEARL runs ``pearl-kl1``).
 REFERENCE = {"kl_lambda": 0.1, "num_train_steps_per_itr": 500, "num_iterations": 25}
 #: The budget part of a variant name; a PEARL variant is held against the baselines with it.

@@ -259,7 +259,8 @@ class BallLiftSim:
         Returns:
             dict with ``state`` (E, 11) float32, ``field`` (E, 3, H, W) float32 or None,
             ``height`` (E,), ``reward`` (E,), ``reward_height`` (E,), ``reward_velocity`` (E,),
-            ``potential`` (E,) (the shaping potential Phi; ``reward`` is without shaping),
+            ``potential`` (E,) (the shaping potential Phi; ``reward`` is without shaping and
+            ``reward_shaping`` (E,) zero until ``add_shaping``),
             ``reward_seed`` (E,) (the reward under the seed's tolerances, for reporting),
             ``height_error`` (E,) (|c - c*| in m, inf when non-finite),
             ``nonfinite`` (E,) bool, ``ball_left_box`` (E,) bool (the centre is outside the
@@ -336,6 +337,7 @@ class BallLiftSim:
             "reward_height": r_h,
             "reward_velocity": r_v,
             "potential": potential,
+            "reward_shaping": np.zeros(self.num_envs),  # add_shaping fills it after a step
             "reward_seed": reward_seed,
             "height_error": error,
             "nonfinite": nonfinite,
@@ -437,7 +439,7 @@ def step_info(obs: Mapping[str, Any], e: int, sim: BallLiftSim, clipped: int) ->
         "target_height": float(sim.target[e]),
         "reward_height": float(obs["reward_height"][e]),
         "reward_velocity": float(obs["reward_velocity"][e]),
-        "reward_shaping": float(obs["reward_shaping"][e]) if "reward_shaping" in obs else 0.0,
+        "reward_shaping": float(obs["reward_shaping"][e]),
         "reward_seed": float(obs["reward_seed"][e]),
         "within_5cm": float(obs["height_error"][e] < WITHIN),
         "nonfinite": bool(obs["nonfinite"][e]),

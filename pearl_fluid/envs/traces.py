@@ -51,12 +51,7 @@ def plot_height_trace(
         ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_comparison(results: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
@@ -78,6 +73,13 @@ def plot_comparison(results: Sequence[Mapping[str, Any]], path: str | Path) -> P
         ax.set_ylabel("height (m)")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
+    return _save(fig, path)
+
+
+def _save(fig: Any, path: str | Path) -> Path:
+    """Lay out, write (creating the folder) and close a matplotlib figure; return its path."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

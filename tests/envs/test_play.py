@@ -106,9 +106,14 @@ def test_ball_lift_frames_follow_render_width_and_style(taichi_cpu) -> None:
         env.sim.frame(0, [], style="smoke")
 
 
+#: Where every X server keeps its display locks and sockets: fixed by the X11 protocol's local
+#: transport (not TMPDIR), so a free display number is one with neither file there.
+X11_DIR = Path("/tmp")
+
+
 def _free_display() -> int:
     for n in range(90, 140):
-        if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists():
+        if not (X11_DIR / f".X{n}-lock").exists() and not (X11_DIR / f".X11-unix/X{n}").exists():
             return n
     pytest.skip("no free X display number")
 
@@ -152,7 +157,7 @@ def test_play_window_under_xvfb(tmp_path: Path, taichi_cpu) -> None:
     window = None
     try:
         for _ in range(100):
-            if Path(f"/tmp/.X11-unix/X{n}").exists():
+            if (X11_DIR / f".X11-unix/X{n}").exists():
                 break
             time.sleep(0.05)
         # TI_OFFLINE_CACHE=0: the window process compiles its own kernels instead of racing
