@@ -3,7 +3,8 @@
 The fields are split once (seeded) into train and validation sets; the model's per-channel
 standardisation is fitted on the training split only; Adam minimises the standardised MSE
 for ``epochs`` passes over shuffled mini-batches; the validation MSE is measured after every
-epoch without gradient.
+epoch without gradient. The same routine trains the 2D model on (N, C, H, W) fields and the 3D
+one on (N, C, D, H, W) fields: the per-channel statistics reduce over every axis but C.
 """
 
 from __future__ import annotations
@@ -73,7 +74,8 @@ def train_autoencoder(
 
     Args:
         model: the auto-encoder (trained in place, left in eval mode).
-        fields: shape (N, C, H, W) matching the model, N >= 2.
+        fields: shape (N, C, *model.resolution), i.e. (N, C, H, W) or (N, C, D, H, W),
+            N >= 2.
         cfg: hyperparameters.
         generator: NumPy generator for the split and the shuffling (``None``: seed 0).
 
@@ -88,7 +90,7 @@ def train_autoencoder(
         raise TypeError(f"model must be a ConvAutoEncoder, got {type(model).__name__}")
     fields = np.asarray(fields)
     want = (model.in_channels, *model.resolution)
-    if fields.ndim != 4 or tuple(fields.shape[1:]) != want:
+    if fields.ndim != 2 + len(model.resolution) or tuple(fields.shape[1:]) != want:
         raise ValueError(f"fields must have shape (N, {want}), got {fields.shape}")
     if fields.shape[0] < 2:
         raise ValueError(f"need >= 2 fields for a train/validation split, got {fields.shape[0]}")
@@ -103,8 +105,9 @@ def train_autoencoder(
     train, val = data[perm[n_val:]].to(device), data[perm[:n_val]].to(device)
     model.to(device)
     if cfg.normalize:
-        std = train.std(dim=(0, 2, 3)).clamp(min=1e-8)
-        model.set_normalization(train.mean(dim=(0, 2, 3)), std)
+        per_channel = (0, *range(2, train.dim()))  # every axis but the channel one
+        std = train.std(dim=per_channel).clamp(min=1e-8)
+        model.set_normalization(train.mean(dim=per_channel), std)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     bs = int(cfg.batch_size)
     model.eval()

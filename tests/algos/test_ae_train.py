@@ -1,5 +1,5 @@
-"""Auto-encoder training: the held-out error drops on smooth fields, the split is disjoint and
-seeded, normalisation is fitted, bad input is rejected."""
+"""Auto-encoder training: the held-out error drops on smooth fields (2D and 3D), the split is
+disjoint and seeded, normalisation is fitted, bad input is rejected."""
 
 from __future__ import annotations
 
@@ -41,6 +41,39 @@ def test_validation_error_decreases_and_normalisation_is_fitted() -> None:
     # Mass channel mean ~3 kg/m was standardised away.
     assert model.input_mean[2].item() == pytest.approx(3.0, abs=0.2)
     assert not model.training
+
+
+def _fields_3d(n: int, rng: np.random.Generator, res: int = 8) -> np.ndarray:
+    """Smooth random (n, 4, res, res, res) fields: vx, vy, vz waves (m/s), mass ~ 3 + wave."""
+    s = np.linspace(0, 1, res)
+    z, y, x = np.meshgrid(s, s, s, indexing="ij")
+    phase = rng.uniform(0, 2 * np.pi, n)[:, None, None, None]
+    amp = rng.uniform(0.5, 2.0, n)[:, None, None, None]
+    out = np.stack(
+        [
+            amp * np.sin(6 * x + phase),
+            amp * np.cos(5 * y + phase),
+            amp * np.sin(4 * z - phase),
+            3 + np.sin(4 * (x + y + z) + phase),
+        ],
+        axis=1,
+    )
+    return out.astype(np.float32)
+
+
+def test_3d_fields_train_with_per_channel_normalisation() -> None:
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    fields = _fields_3d(64, rng)
+    model = ConvAutoEncoder(4, (8, 8, 8), latent_dim=4, base_channels=8)
+    out = train_autoencoder(model, fields, AETrainConfig(epochs=10, batch_size=8, lr=3e-3), rng)
+    assert out["n_train"] + out["n_val"] == 64 and len(out["val_mse_history"]) == 10
+    assert out["val_mse"] < 0.5 * out["val_mse_initial"]
+    # Statistics over (N, D, H, W) per channel: 4 channels, mass mean ~3 kg.
+    assert model.input_mean.shape == (4,)
+    assert model.input_mean[3].item() == pytest.approx(3.0, abs=0.2)
+    with pytest.raises(ValueError, match=r"\(N, \(4, 8, 8, 8\)\)"):
+        train_autoencoder(model, fields[:, :, 0], None, rng)
 
 
 def test_bad_input() -> None:
