@@ -121,16 +121,20 @@ class AEConfig:
     """Convolutional auto-encoder of the sampled velocity field (Dict observations only).
 
     Trained once, on the fields collected during the initial collection, then frozen: the
-    observation of the agent is concat(state, encode(field)). ``mode="pool"`` is the raw-field
-    ablation: no auto-encoder, the field (per-channel scaled as the AE's input) average-pooled
-    to a ``pool_shape`` grid and flattened (C x rows x cols numbers); ``enabled=false`` drops
-    the field.
+    observation of the agent is concat(state, encode(field)). ``mode="conv"`` follows the
+    field's rank: a (C, H, W) field gets 2D convolutions, a (C, D, H, W) field 3D ones, with
+    no setting to match; ``ae=conv3d`` is that same mode with sizes for 16^3 fields.
+    ``mode="pool"`` is the raw-field ablation (2D fields): no auto-encoder, the field
+    (per-channel scaled as the AE's input) average-pooled to a ``pool_shape`` grid and
+    flattened (C x rows x cols numbers); ``enabled=false`` drops the field.
     """
 
     enabled: bool = True  # False: drop the field, the agent sees the state vector only
     mode: str = "conv"  # "conv": encode(field) (latent_dim numbers) | "pool": pooled raw field
     pool_shape: list[int] = field(default_factory=lambda: [4, 4])  # mode=pool: rows, cols
     latent_dim: int = 16  # size of encode(field)
+    base_channels: int = 16  # channels of the first conv stage, doubled per stage
+    max_channels: int = 64  # cap on the channels of a conv stage
     max_fields: int = 4096  # at most this many fields (sub-sampled) train the auto-encoder
     epochs: int = 20  # passes over the collected fields
     batch_size: int = 64
@@ -387,6 +391,8 @@ def validate(cfg: DictConfig) -> None:
         "train.torch_threads": tr.torch_threads,
         "meta_test.num_episodes": mt.num_episodes,
         "ae.latent_dim": cfg.ae.latent_dim,
+        "ae.base_channels": cfg.ae.base_channels,
+        "ae.max_channels": cfg.ae.max_channels,
         "ae.epochs": cfg.ae.epochs,
         "ae.batch_size": cfg.ae.batch_size,
         "ae.max_fields": cfg.ae.max_fields,

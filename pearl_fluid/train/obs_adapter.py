@@ -4,9 +4,12 @@
 - ``Dict`` observations (BallLift: ``"state"`` and ``"field"``) become
   ``concat(vector entries, encode(field / scale))``, where ``encode`` is the conv auto-encoder
   of the RL core, trained once on fields from the initial collection and then frozen
-  (``ae.enabled=false`` drops the field instead). ``ae.mode=pool`` (the raw-field ablation)
-  replaces ``encode`` by :func:`pool_field`: the scaled field averaged over blocks to an
-  ``ae.pool_shape`` grid and flattened; ``scale`` still comes from the initial collection;
+  (``ae.enabled=false`` drops the field instead). ``ae.mode=conv`` follows the field's rank:
+  a (C, H, W) field gets the 2D model, a (C, D, H, W) field the 3D one (``ae=conv3d`` sets
+  sizes for 16^3 fields); ``scale`` is per channel. ``ae.mode=pool`` (the raw-field ablation,
+  (C, H, W) fields) replaces ``encode`` by :func:`pool_field`: the scaled field averaged over
+  blocks to an ``ae.pool_shape`` grid and flattened; ``scale`` still comes from the initial
+  collection;
 - ``algo=sac_oracle`` appends ``family.oracle_features(task)``.
 
 ``ObsAdapter`` carries its own state dict (the auto-encoder's weights, the field scale), which
@@ -23,8 +26,11 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from pearl_fluid.nets.autoencoder import ConvAutoEncoder, check_resolution
+
 FIELD_KEY = "field"  # Dict-observation entry encoded by the auto-encoder
 AE_MODES = ("conv", "pool")  # ae.mode: auto-encoder latent | block-averaged raw field
+AE_ARCH_KEYS = ("latent_dim", "base_channels", "max_channels")  # ae.* sizes of the model
 
 
 def pool_field(field: np.ndarray, shape: Sequence[int]) -> np.ndarray:
@@ -81,6 +87,10 @@ class ObsAdapter:
         oracle_dim: P, width of the appended oracle features (0 = none).
         ae_cfg: the ``ae`` config section (Dict observations with a field only).
         device: torch device of the auto-encoder.
+
+    Raises:
+        ValueError: an unknown ``ae.mode``, or a field that mode cannot take (its rank, a
+            side too small for the auto-encoder, a pool grid that does not divide it).
     """
 
     def __init__(
@@ -113,8 +123,7 @@ class ObsAdapter:
             self.field_shape = None
             if FIELD_KEY in space.spaces and self.ae_cfg.get("enabled", True):
                 self.field_shape = tuple(int(s) for s in space[FIELD_KEY].shape)
-                if len(self.field_shape) != 3:
-                    raise ValueError(f"field must be (C, H, W), got shape {self.field_shape}")
+                self._check_field()
                 if self.mode == "pool":
                     self.pool_shape = check_pool_shape(
                         self.ae_cfg.get("pool_shape", (4, 4)), self.field_shape
@@ -126,6 +135,26 @@ class ObsAdapter:
             raise TypeError(f"observation space must be Box or Dict, got {type(space).__name__}")
         self.dim = self.base_dim + self.oracle_dim
 
+    def _check_field(self) -> None:
+        """Reject a field the configured mode cannot take, before any collection."""
+        shape = self.field_shape
+        if len(shape) not in (3, 4):
+            raise ValueError(f"field must be (C, H, W) or (C, D, H, W), got shape {shape}")
+        if self.mode == "pool" and len(shape) != 3:
+            raise ValueError(
+                f"ae.mode=pool pools (C, H, W) fields, got a field of shape {shape}; "
+                "use ae=conv3d (or ae=conv) for a (C, D, H, W) field"
+            )
+        if self.mode == "conv":
+            try:
+                check_resolution(shape[1:])
+            except ValueError as err:
+                raise ValueError(f"ae.mode=conv on a field of shape {shape}: {err}") from None
+
+    def _per_channel(self, scale: np.ndarray) -> np.ndarray:
+        """The (C,) field scale shaped to broadcast over (N, C, *spatial)."""
+        return scale.reshape(1, -1, *[1] * (len(self.field_shape) - 1))  # type: ignore[arg-type]
+
     @property
     def needs_ae(self) -> bool:
         """True while a field must be encoded but :meth:`fit` has not run yet.
@@ -135,19 +164,17 @@ class ObsAdapter:
         return self.field_shape is not None and not self.ae_trained
 
     def _build_ae(self) -> torch.nn.Module:
-        from pearl_fluid.nets.autoencoder import ConvAutoEncoder
-
-        c, h, w = self.field_shape  # type: ignore[misc]
-        model = ConvAutoEncoder(
-            in_channels=c, resolution=(h, w), latent_dim=int(self.ae_cfg.get("latent_dim", 16))
-        )
+        c, *resolution = self.field_shape  # type: ignore[misc]
+        sizes = {k: int(self.ae_cfg[k]) for k in AE_ARCH_KEYS if k in self.ae_cfg}
+        model = ConvAutoEncoder(in_channels=c, resolution=resolution, **sizes)
         return model.to(self.device)
 
     def fit(self, fields: np.ndarray, generator: np.random.Generator) -> dict[str, float]:
         """Train the field auto-encoder once, then freeze it (``mode=pool``: the scale only).
 
         Args:
-            fields: (N, C, H, W) sampled velocity fields (vx, vy in m/s, mass in kg/m).
+            fields: (N, C, H, W) or (N, C, D, H, W) sampled velocity fields (velocity
+                components in m/s, then mass).
             generator: NumPy generator (shuffling, held-out split).
 
         Returns:
@@ -156,7 +183,8 @@ class ObsAdapter:
         """
         fields = np.asarray(fields, dtype=np.float32)
         # Per-channel scale so velocity (m/s) and mass (kg/m) channels weigh alike in the MSE.
-        self.field_scale = (fields.std(axis=(0, 2, 3)) + 1e-6).astype(np.float32)
+        per_channel = (0, *range(2, fields.ndim))  # every axis but the channel one
+        self.field_scale = (fields.std(axis=per_channel) + 1e-6).astype(np.float32)
         if self.mode == "pool":
             self.ae_trained = True
             return {"ae/n_fields": float(len(fields))}
@@ -167,7 +195,7 @@ class ObsAdapter:
         self.ae = self._build_ae()
         metrics = train_autoencoder(
             self.ae,
-            fields / self.field_scale[None, :, None, None],
+            fields / self._per_channel(self.field_scale),
             AETrainConfig(**kwargs),
             generator,
         )
@@ -194,7 +222,7 @@ class ObsAdapter:
                 if not self.ae_trained:
                     raise RuntimeError("the field auto-encoder is not trained yet")
                 field = np.asarray(obs[FIELD_KEY], dtype=np.float32)
-                field = field / self.field_scale[None, :, None, None]
+                field = field / self._per_channel(self.field_scale)
                 if self.pool_shape is not None:
                     parts.append(pool_field(field, self.pool_shape))
                 else:

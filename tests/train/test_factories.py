@@ -1,5 +1,5 @@
 """Factories: the runtime asks the task family whether to start Taichi; the observation
-adapter's field modes (``ae.mode``), the pooled raw field of the ablation.
+adapter's field modes (``ae.mode``), the pooled raw field of the ablation, 3D fields.
 
 ``ae.mode=pool`` must feed the per-channel scaled field averaged over blocks, with the width
 ``C * rows * cols``, survive a state-dict round trip, reject grids that do not divide the
@@ -101,6 +101,49 @@ def test_default_config_keeps_the_auto_encoder_layout() -> None:
     assert conv.dim == 5 + 16 and conv.needs_ae
     pool = compose(["ae=pool"]).ae
     assert pool.mode == "pool" and list(pool.pool_shape) == [4, 4]
+
+
+FIELD_3D = (4, 8, 10, 9)  # C, D, H, W
+
+
+def test_conv_mode_follows_a_3d_field_and_round_trips() -> None:
+    rng = np.random.default_rng(0)
+    cfg = {"mode": "conv", "latent_dim": 3, "base_channels": 4, "epochs": 1, "batch_size": 8}
+    adapter = ObsAdapter(_space(FIELD_3D), ae_cfg=cfg)
+    assert adapter.dim == 5 + 3 and adapter.needs_ae
+    scale = np.array([1.0, 2.0, 0.5, 0.01], dtype=np.float32)[None, :, None, None, None]
+    fields = rng.normal(size=(16, *FIELD_3D)).astype(np.float32) * scale
+    metrics = adapter.fit(fields, np.random.default_rng(1))
+    assert np.isfinite(metrics["ae/val_mse"])
+    assert adapter.ae.resolution == (8, 10, 9) and adapter.ae.to_latent.out_features == 3
+    assert adapter.ae.encoder_convs[0].out_channels == 4  # ae.base_channels reaches the model
+    np.testing.assert_allclose(adapter.field_scale, fields.std(axis=(0, 2, 3, 4)) + 1e-6, rtol=1e-5)
+    obs = {
+        "state": rng.normal(size=(2, 5)).astype(np.float32),
+        "field": rng.normal(size=(2, *FIELD_3D)).astype(np.float32),
+    }
+    out = adapter(obs)
+    assert out.shape == (2, 8) and out.dtype == np.float32
+    again = ObsAdapter(_space(FIELD_3D), ae_cfg=cfg)
+    again.load_state_dict(adapter.state_dict())
+    np.testing.assert_array_equal(again(obs), out)
+
+
+def test_3d_fields_the_mode_cannot_take_are_rejected() -> None:
+    with pytest.raises(ValueError, match=r"ae\.mode=pool pools \(C, H, W\).*ae=conv3d"):
+        ObsAdapter(_space(FIELD_3D), ae_cfg={"mode": "pool"})
+    with pytest.raises(ValueError, match=r"field of shape \(4, 8, 4, 9\).*resolution H = 4"):
+        ObsAdapter(_space((4, 8, 4, 9)), ae_cfg={"mode": "conv"})
+    with pytest.raises(ValueError, match=r"\(C, H, W\) or \(C, D, H, W\)"):
+        ObsAdapter(_space((8, 8)), ae_cfg={"mode": "conv"})
+    # Dropping the field needs no check of its shape.
+    assert ObsAdapter(_space((4, 8, 4, 9)), ae_cfg={"enabled": False}).dim == 5
+
+
+def test_conv3d_config_is_the_conv_mode_with_a_larger_code() -> None:
+    ae = compose(["ae=conv3d"]).ae
+    assert ae.enabled and ae.mode == "conv" and ae.latent_dim == 32
+    assert (ae.base_channels, ae.max_channels) == (16, 64)
 
 
 @pytest.mark.slow
