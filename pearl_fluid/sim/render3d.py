@@ -503,10 +503,10 @@ def _splat(
     h2 -= dv * dv  # squared bulge in px^2, > 0 inside the disc
     frag = np.flatnonzero(h2 > 0)
     pi, ki = np.divmod(frag, K)
-    flat = anchor[pi] + (oy * Wp + ox)[ki]
+    flat = np.take(anchor, pi) + np.take(oy * Wp + ox, ki)
     # Sphere impostor: the surface stands sqrt(r^2 - d^2) px nearer, in m by 1 / k.
-    bulge = np.sqrt(h2.reshape(-1)[frag])
-    depth = z[pi] - bulge / k[pi]
+    bulge = np.sqrt(np.take(h2, frag))
+    depth = np.take(z, pi) - bulge * np.take(np.float32(1.0) / k, pi)
     zpad = np.full((H + 2 * P) * Wp, np.inf, dtype=np.float32)
     np.minimum.at(zpad, flat, depth)
     win = np.flatnonzero(depth <= zpad[flat])
