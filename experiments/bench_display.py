@@ -13,14 +13,20 @@ Printed per row: particles in the box, env steps per second of ``step`` alone, m
 ``water`` frame every step: what a person at the window sees). A second table times
 ``render_scene`` alone on the last state of each solver at several frame widths.
 
+A third table times ``render_scene_3d`` (the 3D software renderer) on a synthetic 3D scene:
+``--particles3d`` particles at the spacing of a 64-cell box (a pool on the floor, a jet, a jelly
+blob), the ball and the tube, at several frame widths (4:3 frames); its first frame, which
+builds the cached box layers, is timed apart. ``--only3d`` skips the BallLift rows (no Taichi).
+
 Run on ONE Taichi thread and one BLAS thread by default (``--threads``), as on the shared
 2-core machine. Every number is given twice, from the wall clock and from this process's CPU
 time: where other jobs share the cores the first is stretched, the second is about what a quiet
 machine's wall clock would read. Compare rows of one run.
 
 Usage:
-    python experiments/bench_display.py               # about 40 s
+    python experiments/bench_display.py               # about 45 s
     python experiments/bench_display.py --threads 0   # all cores
+    python experiments/bench_display.py --only3d      # the 3D renderer alone, a few s
 """
 
 from __future__ import annotations
@@ -116,6 +122,88 @@ def time_widths(env, widths, repeats: int) -> dict:
     return out
 
 
+def scene3d(n_particles: int, seed: int = 0) -> dict:
+    """A synthetic 3D BallLift state in a 1 m box: ``render_scene_3d`` keyword arguments.
+
+    Particles at the rest spacing of a 64-cell box: a round pool on the floor holds most of
+    them, a jet 5 cm wide rises from the tube to the ball, a jelly blob sits on the pool.
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    s = 1.0 / 64
+    n_jet, n_jelly = n_particles // 20, n_particles // 20
+    n_pool = n_particles - n_jet - n_jelly
+    # The pool: a lattice disc of radius 0.45 m, as deep as the count asks.
+    xs = np.arange(s / 2, 1.0, s)
+    column = np.stack(np.meshgrid(xs, xs, indexing="ij"), -1).reshape(-1, 2)
+    disc = column[np.linalg.norm(column - 0.5, axis=1) < 0.45]
+    layers = -(-n_pool // len(disc))
+    y = np.repeat((np.arange(layers) + 0.5) * s, len(disc))[:n_pool]
+    pool = np.column_stack([np.tile(disc[:, 0], layers)[:n_pool], y,
+                            np.tile(disc[:, 1], layers)[:n_pool]])  # fmt: skip
+    r, a = 0.025 * np.sqrt(rng.uniform(size=n_jet)), rng.uniform(0, 2 * np.pi, n_jet)
+    jet = np.column_stack([0.45 + r * np.cos(a), rng.uniform(0.2, 0.55, n_jet),
+                           0.5 + r * np.sin(a)])  # fmt: skip
+    jelly = rng.normal(0.0, 0.04, (n_jelly, 3)) + np.array([0.75, layers * s + 0.05, 0.3])
+    x = np.concatenate([pool, jet, jelly]).astype(np.float32)
+    v = np.zeros_like(x)
+    v[n_pool : n_pool + n_jet, 1] = 3.0
+    material = np.repeat([0, 0, 1], [n_pool, n_jet, n_jelly])
+    turn = 0.4
+    return {
+        "domain": (1.0, 1.0, 1.0),
+        "particles": {"x": x, "v": v, "material": material},
+        "ball": {"pos": (0.45, 0.62, 0.5), "radius": 0.07,
+                 "orientation": (np.cos(turn), 0.3 * np.sin(turn), 0.9 * np.sin(turn), 0.0)},
+        "tube": {"base": (0.45, 0.0, 0.5), "axis": (0.1, 1.0, 0.0), "length": 0.2,
+                 "radius": 0.035},
+        "target_height": 0.7,
+        "hud": ["T 1.24S  H 0.62M", "R 0.81"],
+    }  # fmt: skip
+
+
+def time_render3d(n_particles: int, widths, repeats: int) -> dict:
+    """(wall, cpu) ms of ``render_scene_3d`` per (style, width): the first frame (which
+    builds the cached box layers) and the median of ``repeats`` frames after it."""
+    import numpy as np
+
+    from pearl_fluid.sim.render3d import STYLES as STYLES_3D
+    from pearl_fluid.sim.render3d import render_scene_3d
+
+    scene = scene3d(n_particles)
+    out = {}
+    for width in widths:
+        for style in STYLES_3D:
+            t0 = clock()
+            render_scene_3d(**scene, width_px=width, style=style)
+            first = clock() - t0
+            ts = []
+            for _ in range(repeats):
+                t0 = clock()
+                render_scene_3d(**scene, width_px=width, style=style)
+                ts.append(clock() - t0)
+            out[(style, width)] = (1e3 * first, 1e3 * np.median(ts, axis=0))
+    return out
+
+
+def print_render3d(table: dict, n_particles: int, widths, threads) -> None:
+    from pearl_fluid.sim.render3d import STYLES as STYLES_3D
+
+    print(f"render_scene_3d ms per frame (wall / CPU; {threads} thread(s)), synthetic scene of "
+          f"{n_particles} particles, ball and tube; first frame in brackets")  # fmt: skip
+    head = f"{'style':9s} " + " ".join(f"{f'{w}x{round(0.75 * w)}':>22s}" for w in widths)
+    print(head)
+    print("-" * len(head))
+    pair = lambda v: f"{v[0]:5.1f}/{v[1]:5.1f}"  # noqa: E731 - (wall, cpu) cell
+    for style in STYLES_3D:
+        cells = []
+        for w in widths:
+            first, median = table[(style, w)]
+            cells.append(f"{pair(median)} [{first[0]:5.1f}]")
+        print(f"{style:9s} " + " ".join(f"{c:>22s}" for c in cells))
+
+
 def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--threads", type=int, default=1, help="Taichi and BLAS threads, 0 = all")
@@ -123,10 +211,18 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--steps", type=int, default=15, help="timed play-loop steps per row")
     parser.add_argument("--widths", type=int, nargs="+", default=[256, 512, 768])
     parser.add_argument("--repeats", type=int, default=9, help="renders per width and style")
+    parser.add_argument("--particles3d", type=int, default=20000, help="3D scene's particles")
+    parser.add_argument("--widths3d", type=int, nargs="+", default=[320, 640, 960])
+    parser.add_argument("--only3d", action="store_true", help="only the 3D renderer's table")
     args = parser.parse_args(argv)
     if args.threads:
         # Before NumPy is imported: OpenBLAS reads it once, at load time.
         os.environ["OPENBLAS_NUM_THREADS"] = os.environ["OMP_NUM_THREADS"] = str(args.threads)
+    threads = args.threads or "all"
+    table3d = time_render3d(args.particles3d, args.widths3d, args.repeats)
+    if args.only3d:
+        print_render3d(table3d, args.particles3d, args.widths3d, threads)
+        return []
 
     from pearl_fluid.envs.controllers import PDController
     from pearl_fluid.sim.runtime import init_taichi
@@ -148,7 +244,7 @@ def main(argv=None) -> list[dict]:
         widths[(name, n_grid)] = time_widths(env, args.widths, args.repeats)
         env.close()
 
-    threads, wall = args.threads or "all", time.perf_counter() - start
+    wall = time.perf_counter() - start
     print(f"BallLift play loop (cpu, {threads} thread(s), train task 0, PD controller, "
           f"{args.warmup} warm-up + {args.steps} timed steps; {wall:.0f} s)")  # fmt: skip
     print("Each number: wall / CPU time of this process (steps/s, ms per frame).")
@@ -175,6 +271,8 @@ def main(argv=None) -> list[dict]:
         for style in STYLES:
             cells = " ".join(f"{pair(table[(style, w)], '5.1f'):>11s}" for w in args.widths)
             print(f"{name:9s} {n_grid:6d} {style:9s} {cells}")
+    print()
+    print_render3d(table3d, args.particles3d, args.widths3d, threads)
     return rows
 
 
