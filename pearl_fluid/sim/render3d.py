@@ -27,7 +27,8 @@ The layers, back to front:
 - the tube, ray-cast as a grey metal cylinder with its dark bore open at the outlet;
 - the ball, ray-cast analytically as a sphere: Lambert and a highlight from the light, an
   octant pattern in its body frame (two colours, alternating) so that rotation about any axis
-  shows, and an anti-aliased dark rim;
+  shows, and an anti-aliased dark rim; with a target height, a dashed red ring round the
+  ball's vertical at that height (depth-tested), which the ball passes through on reaching it;
 - the edges of the near faces and the front halves of the target outline (a dashed red loop
   round the box at the target height); near wall faces as faint glass. Edges of walls are
   solid, edges between two open sides dashed and dim, so walls and open sides read apart;
@@ -721,6 +722,30 @@ def _draw_tube(view: _View, img, zbuf, base: np.ndarray, axis: np.ndarray, lengt
     zbuf[win] = np.where(vis, depth, zbuf[win])
 
 
+def _draw_ring(view: _View, img, zbuf, centre, radius: float, line_px: float) -> None:
+    """A dashed red ring (the target) of ``radius`` m, level, round world point ``centre``,
+    depth-tested dash by dash: the ball hides its far half and passes through it when it
+    reaches the target height."""
+    n_dash = 16
+    angles = np.linspace(0.0, 2 * np.pi, 2 * n_dash + 1)
+    pts = np.asarray(centre, float) + radius * np.column_stack(
+        [np.cos(angles), np.zeros_like(angles), np.sin(angles)]
+    )
+    cam = view.to_camera(pts)
+    col, row, _ = view.project(cam)
+    for i in range(0, 2 * n_dash, 2):  # every other arc: the dashes
+        if not np.all(np.isfinite(col[i : i + 2])):
+            continue
+        part = _segment_alpha(view.shape, (col[i], row[i]), (col[i + 1], row[i + 1]), line_px)
+        if part is None:
+            continue
+        win, alpha = part
+        z = 0.5 * (cam[i, 2] + cam[i + 1, 2])
+        a = np.where(z < zbuf[win], alpha, 0.0)[..., None]
+        region = img[win]
+        region[:] = (region + (np.asarray(TARGET, float) - region) * a + 0.5).astype(np.uint8)
+
+
 # ---- validation and the frame -----------------------------------------------------------
 def _vector(name: str, value: Any, n: int) -> np.ndarray:
     """``value`` as n finite floats, or a ValueError naming ``name``."""
@@ -837,7 +862,8 @@ def render_scene_3d(
         tube: ``{"base": (3,) m, "axis": (3,), "length": m, "radius": m}`` and optionally
             ``"wall"`` (m, default a quarter of the radius), or None: a cylinder of outer
             ``radius`` from ``base`` (on the floor) along ``axis`` (normalised here).
-        target_height: height in m of the dashed target loop round the box, or None.
+        target_height: height in m of the dashed target loop round the box (and of the ring
+            round the ball's vertical), or None.
         hud: text lines printed at the top-left.
         width_px: frame width in pixels, >= 16.
         height_px: frame height in pixels, >= 16; None = three quarters of the width.
@@ -923,6 +949,9 @@ def render_scene_3d(
         if np.linalg.norm(q) < 1e-12:
             raise ValueError(f"ball['orientation'] must be a non-zero quaternion, got {tuple(q)}")
         _draw_ball(view, frame, depth, pos, radius, q / np.linalg.norm(q))
+        if target_height is not None:
+            _draw_ring(view, frame, depth, (pos[0], target_height, pos[2]), 1.7 * radius,
+                       line_px)  # fmt: skip
 
     if len(near_idx):
         px = img[near_idx].astype(np.float32)

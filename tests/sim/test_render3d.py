@@ -100,6 +100,18 @@ def test_ball_rotation_shows_on_its_surface_not_its_outline() -> None:
     np.testing.assert_array_equal(is_background(a), is_background(b))
 
 
+def test_target_ring_round_the_ball_is_drawn_at_the_target_height() -> None:
+    ball, target, frame = {"pos": (0.5, 0.4, 0.5), "radius": 0.06}, 0.65, SMALL
+    img = render_scene_3d(DOMAIN, None, ball=ball, target_height=target, walls=(), **frame)
+    no_ball = render_scene_3d(DOMAIN, None, target_height=target, walls=(), **frame)
+    ring = [(0.5 + 0.1 * np.cos(a), target, 0.5 + 0.1 * np.sin(a)) for a in np.arange(0, 6.3, 0.3)]
+    cols, rows, _ = project_points(DOMAIN, ring, **frame).T
+    win = (slice(int(rows.min()) - 2, int(rows.max()) + 3),
+           slice(int(cols.min()) - 2, int(cols.max()) + 3))  # fmt: skip
+    red = lambda im: ((im[..., 0] > 150) & (im[..., 1] < 90)).sum()  # noqa: E731
+    assert red(img[win]) >= red(no_ball[win]) + 10
+
+
 def test_empty_scene_renders_the_box_only() -> None:
     img = render_scene_3d(DOMAIN, None, **SMALL)
     none = render_scene_3d(DOMAIN, particles(np.zeros((0, 3))), **SMALL)
