@@ -101,9 +101,10 @@ class Camera:
         elevation: deg above the horizontal, in [-90, 90]; 90 looks straight down.
         fov: vertical field of view in deg, in (0, 170) (perspective only); a smaller one
             flattens the perspective (the eye stands further away).
-        distance: m from the box centre to the eye, or None: the eye stands where the box just
-            fits ``fov`` and the frame is zoomed so that the box fills it within ``margin``.
-            An explicit distance keeps ``fov`` exact and the box centre mid-frame.
+        distance: m from the box centre to the eye (perspective only), or None: the eye
+            stands where the box just fits ``fov`` and the frame is zoomed so that the box
+            fills it within ``margin``. An explicit distance keeps ``fov`` exact and the box
+            centre mid-frame.
         orthographic: a parallel projection (no perspective), the box fitted to the frame.
         margin: share of the frame's width and of its height left free on each side of the
             fitted box.
