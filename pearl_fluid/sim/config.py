@@ -23,6 +23,7 @@ MATERIALS: dict[str, int] = {"water": 0, "jelly": 1}
 # Boundary kinds -> integer codes, one per side of the box.
 BOUNDARIES: dict[str, int] = {"open": 0, "wall": 1, "sticky": 2, "bounce": 3}
 SIDES: tuple[str, ...] = ("left", "right", "bottom", "top")
+SIDES_3D: tuple[str, ...] = (*SIDES, "front", "back")  # front: z = 0, back: z = depth
 
 
 def _ballift_boundary() -> dict[str, str]:
@@ -30,10 +31,10 @@ def _ballift_boundary() -> dict[str, str]:
 
 
 GHOST = 2  # ghost nodes on each side of the domain (index offset of physical node 0)
-# Words (4 bytes) of solver memory per particle slot (x 2, v 2, C 4, F 4, J, vol, material and
-# the removal list) and per grid node (momentum 2, mass), per environment.
-WORDS_PER_PARTICLE = 16
-WORDS_PER_NODE = 3
+# Words (4 bytes) of solver memory per particle slot (x D, v D, C D^2, F D^2, J, vol, material
+# and the removal list) and per grid node (momentum D, mass), per environment, for D = 2, 3.
+WORDS_PER_PARTICLE = {2: 16, 3: 28}
+WORDS_PER_NODE = {2: 3, 3: 4}
 # A solver whose substeps each touch more than this many grid nodes and particle slots is
 # warned about as very slow (~1 s per simulated 0.04 s on one CPU core at ~1e8 per second).
 SLOW_WORK_PER_STEP = 1e8
@@ -46,12 +47,16 @@ class SolverConfig:
     """Compile-time shape of a solver and the default per-environment physics.
 
     Attributes:
-        domain: (width, height) of the box in m.
+        domain: (width, height) of the box in m; in 3D (width, height, depth), y up.
+        dim: 2 or 3, the number of space dimensions (``len(domain)`` must match). Every
+            vector of the API (positions, velocities, gravity, boundaries) has ``dim``
+            components; 2D and 3D run the same kernels (stages.py).
         n_grid: grid cells along the longer side; the cell size is ``dx = max(domain) / n_grid``.
         max_particles: particle capacity per environment (a fixed pool, never grows).
         n_envs: number of independent environments simulated in the same kernels.
-        gravity: default gravitational acceleration (gx, gy) in m/s^2.
-        boundary: kind of each side (``left/right/bottom/top``): ``open`` (particles that
+        gravity: default gravitational acceleration (gx, gy[, gz]) in m/s^2; None = 9.81 down.
+        boundary: kind of each side (``left/right/bottom/top``, in 3D also ``front/back``,
+            the sides z = 0 and z = depth; sides not given are walls): ``open`` (particles that
             leave are removed and returned to the free pool), ``wall`` (no penetration, slip),
             ``sticky`` (no-slip) or ``bounce`` (the normal velocity is reflected).
         density: rest density of water and jelly in kg/m^3.
@@ -80,8 +85,9 @@ class SolverConfig:
         tube_wall: wall thickness of the nozzle in m (its width is outlet + 2 walls).
         jet_speed, outlet_width, turbulence_amplitude, turbulence_time_scale,
         tangential_coupling, tube_max_accel, tube_max_alpha, tube_max_speed, tube_max_omega,
-        tube_x_limits, tube_angle_limit: defaults of the per-environment parameters of the
-            same name (see ``PARAMS``); ``tube_x_limits=None`` means 15 % to 85 % of the width.
+        tube_x_limits, tube_z_limits, tube_angle_limit: defaults of the per-environment
+            parameters of the same name (see ``PARAMS``); ``None`` limits mean 15 % to 85 % of
+            the width (depth); ``tube_z_limits`` exists in 3D only.
         arch: the backend this solver expects: ``"auto"`` (default) takes whichever Taichi
             runs, ``"cpu"`` or ``"cuda"`` must be the running one (``Solver`` raises
             otherwise; ``init_taichi`` chooses it). ``validate``'s memory estimate assumes the CPU
@@ -89,11 +95,11 @@ class SolverConfig:
         seed: base seed; environment e gets turbulence seed ``seed + e`` unless set.
     """
 
-    domain: tuple[float, float] = (1.0, 1.0)
+    domain: tuple[float, ...] = (1.0, 1.0)
     n_grid: int = 48
     max_particles: int = 4096
     n_envs: int = 1
-    gravity: tuple[float, float] = (0.0, -9.81)
+    gravity: tuple[float, ...] | None = None
     boundary: Mapping[str, str] = field(default_factory=_ballift_boundary)
     density: float = 1000.0
     sound_speed: float = 15.0
@@ -120,9 +126,11 @@ class SolverConfig:
     tube_max_speed: float = 1.5
     tube_max_omega: float = 4.0
     tube_x_limits: tuple[float, float] | None = None
+    tube_z_limits: tuple[float, float] | None = None
     tube_angle_limit: float = 0.5
     arch: str = "auto"
     seed: int = 0
+    dim: int = 2
 
     # ---- derived quantities -------------------------------------------------------------
     @property
@@ -131,16 +139,19 @@ class SolverConfig:
         return max(self.domain) / self.n_grid
 
     @property
-    def cells(self) -> tuple[int, int]:
-        """Number of cells (nx, ny) covering the domain."""
-        return (
-            max(1, round(self.domain[0] / self.dx)),
-            max(1, round(self.domain[1] / self.dx)),
-        )
+    def cells(self) -> tuple[int, ...]:
+        """Number of cells (nx, ny[, nz]) covering the domain."""
+        return tuple(max(1, round(d / self.dx)) for d in self.domain)
+
+    @property
+    def sides(self) -> tuple[str, ...]:
+        """The box's sides: ``SIDES`` in 2D, ``SIDES_3D`` in 3D."""
+        return SIDES_3D if self.dim == 3 else SIDES
 
     @property
     def spacing(self) -> float:
-        """Particle spacing in m (``dx / particles_per_cell``); a particle's area is spacing^2."""
+        """Particle spacing in m (``dx / particles_per_cell``); a particle's rest area (volume)
+        is spacing^2 (spacing^3 in 3D)."""
         return self.dx / self.particles_per_cell
 
     @property
@@ -155,12 +166,12 @@ class SolverConfig:
     @property
     def grid_nodes(self) -> int:
         """Grid nodes per environment, ghosts included."""
-        nx, ny = self.cells
-        return (nx + 2 * GHOST + 1) * (ny + 2 * GHOST + 1)
+        return math.prod(n + 2 * GHOST + 1 for n in self.cells)
 
     def memory_bytes(self) -> int:
         """Memory of the solver's particle and grid fields in bytes (what dominates)."""
-        words = self.max_particles * WORDS_PER_PARTICLE + self.grid_nodes * WORDS_PER_NODE
+        d = self.dim if self.dim in WORDS_PER_NODE else 2
+        words = self.max_particles * WORDS_PER_PARTICLE[d] + self.grid_nodes * WORDS_PER_NODE[d]
         return 4 * self.n_envs * words
 
     def _check_resources(self) -> None:
@@ -187,12 +198,17 @@ class SolverConfig:
 
     @property
     def max_viscosity(self) -> float:
-        """Explicit-diffusion limit on viscosity in Pa*s: nu dt / dx^2 <= 1/4 in 2D."""
+        """Explicit-diffusion limit on viscosity in Pa*s: nu dt / dx^2 <= 1 / (2 D)."""
+        if self.dim == 3:
+            return self.density * self.dx**2 / (6.0 * self.dt)
         return 0.25 * self.density * self.dx**2 / self.dt
 
     def validate(self) -> None:
         """Raise ``ValueError``/``TypeError`` naming the first bad field and its allowed range."""
-        _pair(self.domain, "domain", positive=True)
+        _int(self.dim, "dim", 2, 3)
+        _vector(self.domain, "domain", self.dim, positive=True)
+        if self.gravity is not None:
+            _vector(self.gravity, "gravity", self.dim)
         _int(self.n_grid, "n_grid", 8, 4096)
         _int(self.max_particles, "max_particles", 1, 1 << 26)
         _int(self.n_envs, "n_envs", 1, 1 << 16)
@@ -200,9 +216,9 @@ class SolverConfig:
         if not isinstance(self.boundary, Mapping):
             raise TypeError("boundary must be a mapping of side -> kind")
         for side in self.boundary:
-            if side not in SIDES:
-                raise ValueError(f"boundary side {side!r} unknown; allowed {list(SIDES)}")
-        for side in SIDES:
+            if side not in self.sides:
+                raise ValueError(f"boundary side {side!r} unknown; allowed {list(self.sides)}")
+        for side in self.sides:
             kind = self.boundary.get(side, "wall")
             if kind not in BOUNDARIES:
                 raise ValueError(
@@ -233,21 +249,26 @@ class SolverConfig:
         if self.arch not in ("auto", "cpu", "cuda"):
             raise ValueError(f"arch={self.arch!r} unknown; allowed 'auto', 'cpu', 'cuda'")
         _int(self.seed, "seed", 0, 2**31 - 1)
-        for name in PARAMS:
-            validate_param(self, name, self.default_params()[name], self.default_params())
+        defaults = self.default_params()
+        for name, value in defaults.items():
+            validate_param(self, name, value, defaults)
         self._check_resources()
 
-    def boundary_codes(self) -> tuple[int, int, int, int]:
-        """Integer boundary codes for (left, right, bottom, top); missing sides are walls."""
-        return tuple(BOUNDARIES[self.boundary.get(s, "wall")] for s in SIDES)
+    def boundary_codes(self) -> tuple[int, ...]:
+        """Integer boundary codes for (left, right, bottom, top[, front, back]); missing sides
+        are walls."""
+        return tuple(BOUNDARIES[self.boundary.get(s, "wall")] for s in self.sides)
 
     def default_params(self) -> dict[str, Any]:
         """The per-environment parameters every environment starts with."""
         xl = self.tube_x_limits
         if xl is None:
             xl = (0.15 * self.domain[0], 0.85 * self.domain[0])
-        return {
-            "gravity": (float(self.gravity[0]), float(self.gravity[1])),
+        g = self.gravity
+        if g is None:
+            g = (0.0, -9.81, 0.0)[: self.dim]
+        out = {
+            "gravity": tuple(float(c) for c in g),
             "sound_speed": float(self.sound_speed),
             "viscosity": float(self.viscosity),
             "jelly_youngs_modulus": float(self.jelly_youngs_modulus),
@@ -266,11 +287,17 @@ class SolverConfig:
             "tube_angle_limit": float(self.tube_angle_limit),
             "ball_floor": 0.0,  # no net: the ball's floor is the box's bottom side
         }
+        if self.dim == 3:
+            zl = self.tube_z_limits
+            if zl is None:
+                zl = (0.15 * self.domain[2], 0.85 * self.domain[2])
+            out["tube_z_limits"] = (float(zl[0]), float(zl[1]))
+        return out
 
 
 # Per-environment runtime parameters: name -> unit (documentation and error messages).
 PARAMS: dict[str, str] = {
-    "gravity": "(gx, gy) m/s^2",
+    "gravity": "(gx, gy[, gz]) m/s^2",
     "sound_speed": "m/s",
     "viscosity": "Pa*s",
     "jelly_youngs_modulus": "Pa",
@@ -286,6 +313,7 @@ PARAMS: dict[str, str] = {
     "tube_max_speed": "m/s",
     "tube_max_omega": "rad/s",
     "tube_x_limits": "(xmin, xmax) m",
+    "tube_z_limits": "(zmin, zmax) m, 3D only",
     "tube_angle_limit": "rad",
     "ball_floor": "m",
 }
@@ -324,7 +352,7 @@ def validate_param(cfg: SolverConfig, name: str, value: Any, current: Mapping[st
     if name not in PARAMS:
         raise ValueError(f"unknown solver parameter {name!r}; allowed {sorted(PARAMS)}")
     if name == "gravity":
-        g = _pair(value, "gravity")
+        g = _vector(value, "gravity", cfg.dim)
         for comp in g:
             if abs(comp) > cfg.max_gravity:
                 raise ValueError(
@@ -336,11 +364,15 @@ def validate_param(cfg: SolverConfig, name: str, value: Any, current: Mapping[st
         if value not in MATERIALS:
             raise ValueError(f"emit_material={value!r} unknown; allowed {list(MATERIALS)}")
         return value
-    if name == "tube_x_limits":
-        lo, hi = _pair(value, "tube_x_limits")
-        if not 0.0 <= lo <= hi <= cfg.domain[0]:
+    if name in ("tube_x_limits", "tube_z_limits"):
+        axis = 0 if name == "tube_x_limits" else 2
+        if axis >= cfg.dim:
+            raise ValueError(f"{name} exists in 3D only (dim={cfg.dim})")
+        lo, hi = _pair(value, name)
+        c = "xz"[axis // 2]
+        if not 0.0 <= lo <= hi <= cfg.domain[axis]:
             raise ValueError(
-                f"tube_x_limits={(lo, hi)} must satisfy 0 <= xmin <= xmax <= {cfg.domain[0]} m"
+                f"{name}={(lo, hi)} must satisfy 0 <= {c}min <= {c}max <= {cfg.domain[axis]} m"
             )
         return (lo, hi)
     spacing = cfg.spacing
@@ -409,6 +441,17 @@ def _int(value: Any, name: str, lo: int, hi: int) -> int:
     if not lo <= value <= hi:
         raise ValueError(f"{name}={value} out of range; allowed [{lo}, {hi}]")
     return int(value)
+
+
+def _vector(value: Any, name: str, n: int, positive: bool = False) -> tuple[float, ...]:
+    try:
+        comps = tuple(value)
+    except TypeError:
+        raise ValueError(f"{name} must be {n} numbers, got {value!r}") from None
+    if len(comps) != n:
+        raise ValueError(f"{name} must have {n} components (dim={n}), got {value!r}")
+    lo = 1e-9 if positive else -math.inf
+    return tuple(_real(c, name, lo, math.inf) for c in comps)
 
 
 def _pair(value: Any, name: str, positive: bool = False) -> tuple[float, float]:

@@ -11,11 +11,16 @@ would make it a staircase in the width (n s instead of width: up to +-14 % over 
 outlet velocity is the tube's rigid velocity at the outlet plus the jet speed along the
 (perturbed) tube axis.
 
+In 3D the outlet is a disc of diameter ``width``: a row is the square lattice of spacing h
+across the jet clipped to the disc (n_disc sites), and each particle carries the volume
+``s * (pi width^2 / 4) / n_disc``, so the mass flux is exactly density * speed * pi width^2 / 4.
+
 Turbulence: two independent, unit-variance Ornstein-Uhlenbeck processes xi_1, xi_2 per
 environment, advanced exactly each substep,
     xi <- xi * exp(-dt / T) + sqrt(1 - exp(-2 dt / T)) * N(0, 1),
 perturb the speed, ``speed * (1 + A xi_1)`` (clamped to [0, max_speed]), and the direction,
-``angle + A xi_2`` rad, with A the amplitude and T the time scale.
+``angle + A xi_2`` rad, with A the amplitude and T the time scale. In 3D a third process
+turns the direction about a second axis across the jet (``normal_quad`` draws the normals).
 
 Random numbers come from a PCG hash of (seed, substep counter, stream), not from Taichi's
 per-thread generator, so the draws of an environment depend only on its own seed and history:
@@ -57,7 +62,19 @@ def normal_pair(seed: ti.u32, counter: ti.u32) -> ti.math.vec2:
 
 
 @ti.func
-def ou_step(xi: ti.math.vec2, noise: ti.math.vec2, dt: ti.f32, tau: ti.f32) -> ti.math.vec2:
+def normal_quad(seed: ti.u32, counter: ti.u32) -> ti.math.vec4:
+    """Four independent standard normal numbers for (seed, counter): the pair of
+    ``normal_pair`` and a second Box-Muller pair from streams 3 and 4 (3D turbulence)."""
+    first = normal_pair(seed, counter)
+    u1 = uniform01(seed, counter, ti.u32(3))
+    u2 = uniform01(seed, counter, ti.u32(4))
+    r = ti.sqrt(-2.0 * ti.log(u1))
+    c, s = ti.cos(6.283185307179586 * u2), ti.sin(6.283185307179586 * u2)
+    return ti.math.vec4(first[0], first[1], r * c, r * s)
+
+
+@ti.func
+def ou_step(xi, noise, dt: ti.f32, tau: ti.f32):
     """Exact update of a unit-variance OU process over dt (s) with time scale tau (s)."""
     a = ti.exp(-dt / tau)
     return xi * a + ti.sqrt(ti.max(1.0 - a * a, 0.0)) * noise
@@ -67,3 +84,18 @@ def ou_step(xi: ti.math.vec2, noise: ti.math.vec2, dt: ti.f32, tau: ti.f32) -> t
 def axis(angle: ti.f32) -> ti.math.vec2:
     """Unit vector of a direction at ``angle`` rad from vertical, counter-clockwise positive."""
     return ti.math.vec2(-ti.sin(angle), ti.cos(angle))
+
+
+@ti.func
+def axis3(tilt_z: ti.f32, tilt_x: ti.f32) -> ti.math.vec3:
+    """The vertical turned by ``tilt_z`` rad about z (toward -x, as ``axis`` in 2D), then by
+    ``tilt_x`` rad about x (toward +z): R_x(tilt_x) R_z(tilt_z) (0, 1, 0)."""
+    c = ti.cos(tilt_z)
+    return ti.math.vec3(-ti.sin(tilt_z), c * ti.cos(tilt_x), c * ti.sin(tilt_x))
+
+
+@ti.func
+def tilt_omega(tilt_x: ti.f32, rate_z: ti.f32, rate_x: ti.f32) -> ti.math.vec3:
+    """Angular velocity (rad/s) of the rotation R_x(tilt_x) R_z(tilt_z) at tilt rates
+    (rate_z, rate_x): rate_x x + rate_z R_x(tilt_x) z."""
+    return ti.math.vec3(rate_x, -rate_z * ti.sin(tilt_x), rate_z * ti.cos(tilt_x))

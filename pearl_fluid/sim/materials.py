@@ -14,7 +14,8 @@ clumping), so p >= 0 everywhere.
 
 Jelly (fixed corotated, Stomakhin et al. 2012), F = R S:
     tau = 2 mu (F - R) F^T + lambda (J - 1) J I,   J = det F,
-with (mu, lambda) the plane-strain Lame parameters of Young's modulus E and Poisson ratio nu.
+with (mu, lambda) the Lame parameters of Young's modulus E and Poisson ratio nu (in 2D the
+plane-strain ones, the same formulas). Both hold in 2D and 3D (D x D matrices).
 """
 
 import taichi as ti
@@ -24,16 +25,18 @@ JELLY = 1  # material code of jelly
 
 
 @ti.func
-def water_stress(J: ti.f32, C: ti.math.mat2, bulk: ti.f32, visc: ti.f32) -> ti.math.mat2:
+def water_stress(J: ti.f32, C, bulk: ti.f32, visc: ti.f32):
     """Kirchhoff stress (Pa) of a water particle: volume ratio J (-), affine C (1/s),
     bulk modulus ``bulk`` (Pa), dynamic viscosity ``visc`` (Pa*s)."""
-    return bulk * (J - 1.0) * ti.Matrix.identity(ti.f32, 2) + J * visc * (C + C.transpose())
+    eye = ti.Matrix.identity(ti.f32, ti.static(C.n))
+    return bulk * (J - 1.0) * eye + J * visc * (C + C.transpose())
 
 
 @ti.func
-def jelly_stress(F: ti.math.mat2, mu: ti.f32, lam: ti.f32) -> ti.math.mat2:
+def jelly_stress(F, mu: ti.f32, lam: ti.f32):
     """Kirchhoff stress (Pa) of a fixed-corotated jelly particle with deformation gradient F
     and Lame parameters ``mu``, ``lam`` (Pa)."""
     R, _S = ti.polar_decompose(F, ti.f32)
     J = F.determinant()
-    return 2.0 * mu * (F - R) @ F.transpose() + lam * (J - 1.0) * J * ti.Matrix.identity(ti.f32, 2)
+    eye = ti.Matrix.identity(ti.f32, ti.static(F.n))
+    return 2.0 * mu * (F - R) @ F.transpose() + lam * (J - 1.0) * J * eye

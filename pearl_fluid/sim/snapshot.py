@@ -26,8 +26,6 @@ from typing import Any
 import numpy as np
 import taichi as ti
 
-from .config import PARAMS
-
 STATE_VERSION = 2  # bump when the layout of ``get_state`` changes
 
 
@@ -37,8 +35,8 @@ class Snapshots:
 
     # Particle fields (E, P, ...): their first n_part[e] rows belong to the state.
     _PARTICLE_FIELDS = ("x", "v", "C", "F", "J", "vol", "mat")
-    # Per-env fields (E, ...) that belong to the state (the row e of each).
-    _ENV_FIELDS = (
+    # Per-env fields (E, ...) that belong to the state (the row e of each), in 2D.
+    _ENV_FIELDS_2D = (
         "n_part",
         "dropped",
         "seed",
@@ -67,6 +65,20 @@ class Snapshots:
         "emit_travel",
         "ou",
     )
+    # In 3D the ball's angle is its orientation quaternion and the tube has (x, z) and two
+    # tilts (bodies.py); the rest is the same.
+    _ENV_FIELDS_3D = (
+        *(
+            f
+            for f in _ENV_FIELDS_2D
+            if f not in ("ball_ang", "tube_x", "tube_vx", "tube_ang", "tube_w", "emit_ang")
+        ),
+        *("ball_q", "tube_p", "tube_pv", "tube_t", "tube_tw", "emit_dir"),
+    )
+
+    @property
+    def _ENV_FIELDS(self) -> tuple[str, ...]:
+        return self._ENV_FIELDS_2D if self.D == 2 else self._ENV_FIELDS_3D
 
     # ------------------------------------------------------------------ device-side copy
     def copy_env(self, src: int, dst: int) -> None:
@@ -173,7 +185,7 @@ class Snapshots:
             )
         expected = {f"particle/{n}" for n in self._PARTICLE_FIELDS}
         expected |= {f"env/{n}" for n in self._ENV_FIELDS} | {"run_time", "version"}
-        expected |= {f"param/{n}" for n in PARAMS}
+        expected |= {f"param/{n}" for n in self.cfg.default_params()}
         missing, unknown = sorted(expected - set(st)), sorted(set(st) - expected)
         if missing or unknown:
             raise ValueError(f"state entries missing {missing}, unknown {unknown}")

@@ -1,4 +1,4 @@
-"""Batched 2D MLS-MPM fluid-rigid solver: the public ``Solver``.
+"""Batched 2D and 3D MLS-MPM fluid-rigid solver: the public ``Solver``.
 
 Physics (details in docs/sim.md and the module docstrings of materials.py, rigid.py and
 emitter.py): MLS-MPM with APIC transfers and quadratic B-splines on a dense grid (Hu et al.
@@ -14,6 +14,11 @@ environment sizes its own substeps at every ``run`` from its own wave speed and 
 (``step_bounds``), never below ``dt``. A particle that moves more than one cell in a substep,
 or any non-finite value, flags its environment, which is then frozen until ``reset_env`` (or
 ``clear``) while the others go on.
+
+Dimensions: ``SolverConfig(dim=3)`` with a 3-tuple ``domain`` gives the same solver in 3D:
+every vector of this API then has three components (y up), the ball is a sphere with an
+orientation quaternion and a 3-vector angular velocity, the tube stands at (x, z) on the floor
+and tilts about z and x, and the box has the sides front (z = 0) and back (z = depth) too.
 
 Batching: every field has a leading environment axis; all environments advance in the same
 kernel launches (on one CPU thread one launch per run, ``run_fused``; otherwise one per
@@ -38,18 +43,17 @@ import numpy as np
 import taichi as ti
 
 from .config import MATERIALS, SolverConfig, lame, validate_param
-from .emitter import axis
 from .readers import Readers
 from .runtime import require_taichi
 from .snapshot import Snapshots
 from .stages import (
-    N_PRM,
     P_BETA,
     P_BFLOOR,
     P_BULK,
     P_EMIT_MAT,
     P_GX,
     P_GY,
+    P_GZ,
     P_JET,
     P_JLAM,
     P_JMU,
@@ -63,6 +67,8 @@ from .stages import (
     P_TURB_T,
     P_TXMAX,
     P_TXMIN,
+    P_TZMAX,
+    P_TZMIN,
     P_VISC,
     Stages,
 )
@@ -72,7 +78,7 @@ __all__ = ["Solver"]
 
 @ti.data_oriented
 class Solver(Stages, Readers, Snapshots):
-    """A batch of ``n_envs`` independent 2D fluid-rigid simulations.
+    """A batch of ``n_envs`` independent 2D or 3D fluid-rigid simulations.
 
     Taichi must be initialised first (``pearl_fluid.sim.runtime.init_taichi``); the solver
     never starts it by itself, so its backend and threads are always the caller's choice.
@@ -105,17 +111,17 @@ class Solver(Stages, Readers, Snapshots):
         self.time = 0.0
         self._params: list[dict[str, Any]] = [cfg.default_params() for _ in range(self.E)]
         self._seeds = np.array([cfg.seed + e for e in range(self.E)], dtype=np.uint32)
-        self._prm_np = np.zeros((self.E, N_PRM), dtype=np.float32)
+        self._prm_np = np.zeros((self.E, self.n_prm), dtype=np.float32)
         self._wave_speed = np.zeros(self.E)  # m/s, per env (_encode)
         self.last_substeps = np.zeros(self.E, dtype=np.int32)  # per env, of the last run
         self._fused = _fuse_substeps(cfg.fuse_substeps)
         for e in range(self.E):
             self._encode(e)
         self._dirty = True
-        self._ctrl = np.zeros((self.E, 2), dtype=np.float32)
+        self._ctrl = np.zeros((self.E, 2 * (self.D - 1)), dtype=np.float32)
         self._ctrl_dirty = True
         self._run_T = np.zeros(self.E)  # duration of each env's last run, s
-        self._pbuf = ti.ndarray(ti.f32, shape=(self.P, 6))
+        self._pbuf = ti.ndarray(ti.f32, shape=(self.P, 2 * self.D + 2))
         self.seed.from_numpy(self._seeds)
         self._k_init()
 
@@ -169,7 +175,7 @@ class Solver(Stages, Readers, Snapshots):
         p, row = self._params[e], self._prm_np[e]
         rho = self.cfg.density
         mu, lam = lame(p["jelly_youngs_modulus"], p["jelly_poisson_ratio"])
-        row[P_GX], row[P_GY] = p["gravity"]
+        row[P_GX], row[P_GY] = p["gravity"][0], p["gravity"][1]
         row[P_BULK] = rho * p["sound_speed"] ** 2
         row[P_VISC] = p["viscosity"]
         row[P_JMU], row[P_JLAM] = mu, lam
@@ -184,6 +190,9 @@ class Solver(Stages, Readers, Snapshots):
         row[P_TSPEED] = p["tube_max_speed"]
         row[P_TOMEGA] = p["tube_max_omega"]
         row[P_TXMIN], row[P_TXMAX] = p["tube_x_limits"]
+        if self.D == 3:
+            row[P_GZ] = p["gravity"][2]
+            row[P_TZMIN], row[P_TZMAX] = p["tube_z_limits"]
         row[P_TANG] = p["tube_angle_limit"]
         row[P_BFLOOR] = p["ball_floor"]
         # the env's fastest wave: water sound speed, or jelly's P-wave speed if faster
@@ -196,9 +205,9 @@ class Solver(Stages, Readers, Snapshots):
         hi: Iterable[float],
         env: int = 0,
         material: str = "water",
-        velocity: Iterable[float] = (0.0, 0.0),
+        velocity: Iterable[float] | None = None,
     ) -> int:
-        """Fill the rectangle [lo, hi] (m) with water or jelly at rest density.
+        """Fill the rectangle (box in 3D) [lo, hi] (m) with water or jelly at rest density.
 
         The rectangle of sides L_x, L_y is divided into n_x x n_y equal cells,
         n = max(1, round(L / s)) with s = dx / particles_per_cell the particle spacing, and
@@ -214,11 +223,11 @@ class Solver(Stages, Readers, Snapshots):
         the emitter's (the nominal ``p_mass = density * s^2``).
 
         Args:
-            lo: lower-left corner (x, y) in m, inside the domain.
-            hi: upper-right corner (x, y) in m, inside the domain, > lo.
+            lo: lower corner (x, y[, z]) in m, inside the domain.
+            hi: upper corner (x, y[, z]) in m, inside the domain, > lo.
             env: environment index.
             material: ``"water"`` or ``"jelly"``.
-            velocity: initial velocity (vx, vy) in m/s.
+            velocity: initial velocity (vx, vy[, vz]) in m/s; None = at rest.
 
         Returns:
             The number of particles added.
@@ -229,22 +238,21 @@ class Solver(Stages, Readers, Snapshots):
         e = self._env(env)
         if material not in MATERIALS:
             raise ValueError(f"material={material!r} unknown; allowed {list(MATERIALS)}")
-        lo_, hi_ = _vec2(lo, "lo"), _vec2(hi, "hi")
-        vel = _vec2(velocity, "velocity")
-        for k, size in enumerate((self.width, self.height)):
+        lo_, hi_ = self._vec(lo, "lo"), self._vec(hi, "hi")
+        vel = self._vec((0.0,) * self.D if velocity is None else velocity, "velocity")
+        for k, size in enumerate(self.domain):
             if not 0.0 <= lo_[k] < hi_[k] <= size:
                 raise ValueError(
                     f"fluid rect lo={tuple(lo_)}, hi={tuple(hi_)}: need 0 <= lo < hi <= "
-                    f"domain {(self.width, self.height)} m on each axis"
+                    f"domain {self.domain} m on each axis"
                 )
         s = self.spacing
-        size = hi_ - lo_  # sides L_x, L_y, m
-        nxp = max(1, round(size[0] / s))
-        nyp = max(1, round(size[1] / s))
-        hx, hy = size[0] / nxp, size[1] / nyp  # cell of one particle, m
-        gx = lo_[0] + (np.arange(nxp) + 0.5) * hx
-        gy = lo_[1] + (np.arange(nyp) + 0.5) * hy
-        xs = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(-1, 2).astype(np.float32)
+        size = hi_ - lo_  # sides L_x, L_y[, L_z], m
+        counts = [max(1, round(L / s)) for L in size]
+        cell = [L / n for L, n in zip(size, counts, strict=True)]  # cell of one particle, m
+        axes = [lo_[k] + (np.arange(counts[k]) + 0.5) * cell[k] for k in range(self.D)]
+        xs = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, self.D)
+        xs = xs.astype(np.float32)
         n_new = xs.shape[0]
         free = self.P - int(self.n_part[e])
         if n_new > free:
@@ -253,12 +261,23 @@ class Solver(Stages, Readers, Snapshots):
                 f"max_particles={self.P}; raise max_particles to >= {self.P - free + n_new}"
             )
         vs = np.broadcast_to(vel.astype(np.float32), xs.shape).copy()
-        buf = ti.ndarray(ti.f32, shape=(n_new, 4))
+        buf = ti.ndarray(ti.f32, shape=(n_new, 2 * self.D))
         buf.from_numpy(np.concatenate([xs, vs], 1))
         i0 = int(self.n_part[e])
         self._k_append(e, buf, MATERIALS[material], n_new)
-        self._k_set_rest_area(e, i0, n_new, hx * hy)
+        self._k_set_rest_area(e, i0, n_new, math.prod(cell))
         return n_new
+
+    def add_fluid_box(
+        self,
+        lo: Iterable[float],
+        hi: Iterable[float],
+        env: int = 0,
+        material: str = "water",
+        velocity: Iterable[float] | None = None,
+    ) -> int:
+        """``add_fluid_rect`` under the name a 3D scene reads better with."""
+        return self.add_fluid_rect(lo, hi, env=env, material=material, velocity=velocity)
 
     def add_ball(
         self, center: Iterable[float], radius: float, density: float, env: int = 0
@@ -266,41 +285,65 @@ class Solver(Stages, Readers, Snapshots):
         """Place the environment's rigid ball (replacing any previous one), at rest.
 
         Args:
-            center: centre (x, y) in m; the ball must lie inside the domain.
+            center: centre (x, y[, z]) in m; the ball must lie inside the domain.
             radius: radius in m, at least one grid cell (``dx``).
-            density: density in kg/m^3, in (0, 1e5]; mass = density * pi * radius^2 (kg/m).
+            density: density in kg/m^3, in (0, 1e5]; mass = density * pi * radius^2 (kg/m)
+                in 2D, density * 4/3 pi radius^3 (kg) in 3D.
         """
         e = self._env(env)
-        c = _vec2(center, "center")
-        r = _real(radius, "radius", self.dx, 0.5 * min(self.width, self.height))
+        c = self._vec(center, "center")
+        r = _real(radius, "radius", self.dx, 0.5 * min(self.domain))
         rho = _real(density, "density", 1e-6, 1e5)
-        if not (r <= c[0] <= self.width - r and r <= c[1] <= self.height - r):
+        if not all(r <= c[k] <= self.domain[k] - r for k in range(self.D)):
+            need = " and ".join(f"{r} <= {'xyz'[k]} <= {self.domain[k] - r}" for k in range(self.D))
             raise ValueError(
-                f"ball center={tuple(c)} with radius={r} is outside the domain; need "
-                f"{r} <= x <= {self.width - r} and {r} <= y <= {self.height - r} m"
+                f"ball center={tuple(c)} with radius={r} is outside the domain; need {need} m"
             )
         self.ball_on[e] = 1
         self.ball_fixed[e] = 0
         self.ball_r[e] = r
-        self.ball_m[e] = rho * math.pi * r * r
+        self.ball_m[e] = rho * math.pi * r * r if self.D == 2 else rho * 4.0 / 3.0 * math.pi * r**3
         self.set_ball_state(e, c)
 
     def set_ball_state(
         self,
         env: int,
         pos: Iterable[float],
-        vel: Iterable[float] = (0.0, 0.0),
+        vel: Iterable[float] | None = None,
         angle: float = 0.0,
-        omega: float = 0.0,
+        omega: float | Iterable[float] = 0.0,
+        orientation: Iterable[float] | None = None,
     ) -> None:
-        """Set the ball's centre (m), velocity (m/s), angle (rad) and angular velocity (rad/s)."""
+        """Set the ball's centre (m), velocity (m/s), angle (rad) and angular velocity (rad/s).
+
+        In 3D ``omega`` is a 3-vector (a scalar 0 means at rest), the orientation is the unit
+        quaternion ``orientation`` = (w, x, y, z) (None = identity; normalised) and ``angle``
+        must stay 0; ``orientation`` is refused in 2D.
+        """
         e = self._env(env)
         self._need_ball(e)
-        p, v = _vec2(pos, "pos"), _vec2(vel, "vel")
+        p = self._vec(pos, "pos")
+        v = self._vec((0.0,) * self.D if vel is None else vel, "vel")
         self.ball_x[e] = p.tolist()
         self.ball_v[e] = v.tolist()
-        self.ball_ang[e] = _real(angle, "angle", -1e6, 1e6)
-        self.ball_w[e] = _real(omega, "omega", -1e6, 1e6)
+        if self.D == 2:
+            if orientation is not None:
+                raise ValueError("orientation is a 3D ball's quaternion; in 2D use angle")
+            self.ball_ang[e] = _real(angle, "angle", -1e6, 1e6)
+            self.ball_w[e] = _real(omega, "omega", -1e6, 1e6)
+            return
+        if angle != 0.0:
+            raise ValueError("angle is a 2D ball's; in 3D give orientation as a quaternion")
+        w = np.zeros(3) if np.isscalar(omega) and omega == 0 else _vecn(omega, "omega", 3)
+        q = np.array([1.0, 0.0, 0.0, 0.0]) if orientation is None else None
+        if q is None:
+            q = _vecn(orientation, "orientation", 4)
+            norm = float(np.linalg.norm(q))
+            if norm < 1e-9:
+                raise ValueError(f"orientation={tuple(q)} must be a non-zero quaternion")
+            q = q / norm
+        self.ball_w[e] = w.tolist()
+        self.ball_q[e] = q.tolist()
 
     def set_ball_fixed(self, env: int, fixed: bool) -> None:
         """Hold the ball in place (True) or release it; the fluid force is measured either way."""
@@ -308,50 +351,72 @@ class Solver(Stages, Readers, Snapshots):
         self._need_ball(e)
         self.ball_fixed[e] = int(bool(fixed))
 
-    def add_tube(self, x: float, angle: float = 0.0, env: int = 0) -> None:
+    def add_tube(self, x: Any, angle: Any = 0.0, env: int = 0) -> None:
         """Put the kinematic tube on the floor at x (m), tilted ``angle`` rad from vertical.
 
-        The tube drives the environment's emitter (jet params from ``set_params``).
+        In 3D ``x`` is the base's (x, z) and ``angle`` the tilts (about z, toward -x; about x,
+        toward +z), or 0 for upright. The tube drives the environment's emitter (jet params
+        from ``set_params``).
         """
         e = self._env(env)
-        p = self._params[e]
-        xmin, xmax = p["tube_x_limits"]
-        xv = _real(x, "x", xmin, xmax)
-        lim = p["tube_angle_limit"]
-        av = _real(angle, "angle", -lim, lim)
+        before = (int(self.tube_on[e]), int(self.emit_on[e]), float(self.emit_travel[e]))
         self.tube_on[e] = 1
         self.emit_on[e] = 1
         self.emit_travel[e] = 0.0
-        self.set_tube_state(e, xv, 0.0, av, 0.0)
+        try:
+            self.set_tube_state(e, x, angle=angle)
+        except (TypeError, ValueError):  # bad input changes nothing
+            self.tube_on[e], self.emit_on[e], self.emit_travel[e] = before
+            raise
 
     def set_tube_state(
-        self, env: int, x: float, vx: float = 0.0, angle: float = 0.0, omega: float = 0.0
+        self, env: int, x: Any, vx: Any = 0.0, angle: Any = 0.0, omega: Any = 0.0
     ) -> None:
-        """Set the tube's position (m), velocity (m/s), angle (rad), angular velocity (rad/s)."""
+        """Set the tube's position (m), velocity (m/s), angle (rad), angular velocity (rad/s).
+
+        In 3D each is a pair: (x, z), (vx, vz), the tilts (about z, about x) and their rates;
+        a scalar 0 stands for (0, 0).
+        """
         e = self._env(env)
         if not int(self.tube_on[e]):
             raise ValueError(f"env {e} has no tube; call add_tube first")
         p = self._params[e]
-        self.tube_x[e] = _real(x, "x", *p["tube_x_limits"])
-        self.tube_vx[e] = _real(vx, "vx", -p["tube_max_speed"], p["tube_max_speed"])
-        lim = p["tube_angle_limit"]
-        self.tube_ang[e] = _real(angle, "angle", -lim, lim)
-        self.tube_w[e] = _real(omega, "omega", -p["tube_max_omega"], p["tube_max_omega"])
+        vs, ws, lim = p["tube_max_speed"], p["tube_max_omega"], p["tube_angle_limit"]
+        if self.D == 2:  # every value checked before any is written
+            state = (
+                _real(x, "x", *p["tube_x_limits"]),
+                _real(vx, "vx", -vs, vs),
+                _real(angle, "angle", -lim, lim),
+                _real(omega, "omega", -ws, ws),
+            )
+            self.tube_x[e], self.tube_vx[e], self.tube_ang[e], self.tube_w[e] = state
+        else:
+            pos = _pair_of(x, "x")
+            _real(pos[0], "x", *p["tube_x_limits"])
+            _real(pos[1], "z", *p["tube_z_limits"])
+            vel = [_real(c, "vx", -vs, vs) for c in _pair_of(vx, "vx")]
+            tilt = [_real(c, "angle", -lim, lim) for c in _pair_of(angle, "angle")]
+            rate = [_real(c, "omega", -ws, ws) for c in _pair_of(omega, "omega")]
+            self.tube_p[e], self.tube_pv[e] = list(pos), vel
+            self.tube_t[e], self.tube_tw[e] = tilt, rate
         self._k_place_emitter(e)
 
     def set_tube_control(self, accel: np.ndarray) -> None:
         """Command the tubes: ``accel`` (n_envs, 2) = (m/s^2, rad/s^2), clamped to the limits
-        in every following substep until changed."""
+        in every following substep until changed. In 3D (n_envs, 4): the x and z
+        accelerations (m/s^2), then the accelerations of the tilts about z and x (rad/s^2)."""
         a = np.asarray(accel, dtype=np.float64)
-        if a.shape != (self.E, 2):
-            raise ValueError(f"accel must have shape ({self.E}, 2), got {a.shape}")
+        k = 2 * (self.D - 1)
+        if a.shape != (self.E, k):
+            raise ValueError(f"accel must have shape ({self.E}, {k}), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("accel must be finite")
         self._ctrl = a.astype(np.float32)
         self._ctrl_dirty = True
 
     def tube_control(self) -> np.ndarray:
-        """The commanded tube accelerations (n_envs, 2) in (m/s^2, rad/s^2), a copy."""
+        """The commanded tube accelerations (n_envs, 2) in (m/s^2, rad/s^2), a copy; in 3D
+        (n_envs, 4) as ``set_tube_control`` takes them."""
         return self._ctrl.astype(np.float64)
 
     def add_emitter(
@@ -363,20 +428,24 @@ class Solver(Stages, Readers, Snapshots):
         env: int = 0,
     ) -> None:
         """A fixed jet source: outlet centre ``position`` (m), ``direction`` (any non-zero
-        vector), ``width`` (m) and ``speed`` (m/s); sets the env's ``outlet_width`` and
-        ``jet_speed`` parameters. (A tube, when present, drives the emitter instead.)"""
+        vector), ``width`` (m; the outlet disc's diameter in 3D) and ``speed`` (m/s); sets the
+        env's ``outlet_width`` and ``jet_speed`` parameters. (A tube, when present, drives the
+        emitter instead.)"""
         e = self._env(env)
-        p = _vec2(position, "position")
-        d = _vec2(direction, "direction")
-        if not (0 <= p[0] <= self.width and 0 <= p[1] <= self.height):
+        p = self._vec(position, "position")
+        d = self._vec(direction, "direction")
+        if not all(0 <= p[k] <= self.domain[k] for k in range(self.D)):
             raise ValueError(f"emitter position={tuple(p)} outside the domain")
-        if float(np.hypot(*d)) < 1e-12:
+        if float(np.linalg.norm(d)) < 1e-12:
             raise ValueError("emitter direction must be a non-zero vector")
         self.set_params(e, outlet_width=width, jet_speed=speed)
         self.emit_on[e] = 1
         self.emit_pos[e] = p.tolist()
-        self.emit_ang[e] = math.atan2(-d[0], d[1])
-        self.emit_vel[e] = (0.0, 0.0)
+        if self.D == 2:
+            self.emit_ang[e] = math.atan2(-d[0], d[1])
+        else:
+            self.emit_dir[e] = (d / np.linalg.norm(d)).tolist()
+        self.emit_vel[e] = [0.0] * self.D
         self.emit_travel[e] = 0.0
 
     def clear(self, env: int | None = None) -> None:
@@ -458,7 +527,12 @@ class Solver(Stages, Readers, Snapshots):
             duration * (prm[:, P_TACC] + prm[:, P_TALPHA] * self.tube_len),
             2.0 * (prm[:, P_TSPEED] + prm[:, P_TOMEGA] * self.tube_len),
         )
-        u = u + duration * np.hypot(prm[:, P_GX], prm[:, P_GY]) + tube
+        if self.D == 2:
+            g = np.hypot(prm[:, P_GX], prm[:, P_GY])
+        else:  # two components clamped one by one: up to sqrt(2) times one's limit
+            g = np.sqrt(prm[:, P_GX] ** 2 + prm[:, P_GY] ** 2 + prm[:, P_GZ] ** 2)
+            tube = math.sqrt(2.0) * tube
+        u = u + duration * g + tube
         u = np.minimum(self.max_speed, u)
         dt_cfl = self.cfg.cfl * self.dx / (self._wave_speed + u)
         dt_visc = 0.25 * self.rho0 * self.dx**2 / np.maximum(prm[:, P_VISC], 1e-12)
@@ -497,6 +571,10 @@ class Solver(Stages, Readers, Snapshots):
             raise ValueError(f"env={env} out of range; allowed [0, {self.E - 1}]")
         return int(env)
 
+    def _vec(self, value: Any, name: str) -> np.ndarray:
+        """A finite vector of this solver's dimension, or a ValueError naming ``name``."""
+        return _vecn(value, name, self.D)
+
     def _need_ball(self, e: int) -> None:
         if not int(self.ball_on[e]):
             raise ValueError(f"env {e} has no ball; call add_ball first")
@@ -505,7 +583,7 @@ class Solver(Stages, Readers, Snapshots):
     @ti.kernel
     def _k_init(self):
         for e, i in self.F:
-            self.F[e, i] = ti.Matrix.identity(ti.f32, 2)
+            self.F[e, i] = ti.Matrix.identity(ti.f32, self.D)
             self.J[e, i] = 1.0
 
     @ti.kernel
@@ -513,21 +591,21 @@ class Solver(Stages, Readers, Snapshots):
         n0 = self.n_part[e]
         for k in range(n):
             i = n0 + k
-            self.x[e, i] = ti.math.vec2(buf[k, 0], buf[k, 1])
-            self.v[e, i] = ti.math.vec2(buf[k, 2], buf[k, 3])
-            self.C[e, i] = ti.Matrix.zero(ti.f32, 2, 2)
-            self.F[e, i] = ti.Matrix.identity(ti.f32, 2)
+            x, v = self.vzero(), self.vzero()
+            for d in ti.static(range(self.D)):
+                x[d], v[d] = buf[k, d], buf[k, self.D + d]
+            self.x[e, i] = x
+            self.v[e, i] = v
+            self.C[e, i] = ti.Matrix.zero(ti.f32, self.D, self.D)
+            self.F[e, i] = ti.Matrix.identity(ti.f32, self.D)
             self.J[e, i] = 1.0
             self.mat[e, i] = mat
         self.n_part[e] = n0 + n
 
     @ti.kernel
     def _k_place_emitter(self, e: ti.i32):
-        self.tube_ax[e] = axis(self.tube_ang[e])
-        base, ax, _half_w = self.tube_geometry(e)
-        self.emit_pos[e] = base + self.tube_len * ax
-        self.emit_ang[e] = self.tube_ang[e]
-        self.emit_vel[e] = self.tube_velocity(e, self.emit_pos[e])
+        self.tube_axis(e)
+        self.place_emitter(e)
 
     @ti.kernel
     def _k_clear_env(self, e: ti.i32):
@@ -537,15 +615,20 @@ class Solver(Stages, Readers, Snapshots):
         self.flags[e] = 0
         self.ball_on[e] = 0
         self.ball_fixed[e] = 0
-        self.ball_imp[e] = ti.math.vec3(0.0, 0.0, 0.0)
+        self.ball_imp[e] = ti.Vector.zero(ti.f32, self.Q)
         self.ball_pending[e] = 0
         self.tube_on[e] = 0
-        self.tube_vx[e] = 0.0
-        self.tube_w[e] = 0.0
-        self.tube_ctrl[e] = ti.math.vec2(0.0, 0.0)
+        if ti.static(self.D == 2):
+            self.tube_vx[e] = 0.0
+            self.tube_w[e] = 0.0
+        else:
+            self.tube_pv[e] = ti.math.vec2(0.0, 0.0)
+            self.tube_tw[e] = ti.math.vec2(0.0, 0.0)
+            self.ball_q[e] = ti.math.vec4(1.0, 0.0, 0.0, 0.0)
+        self.tube_ctrl[e] = ti.Vector.zero(ti.f32, 2 * (self.D - 1))
         self.emit_on[e] = 0
         self.emit_travel[e] = 0.0
-        self.ou[e] = ti.math.vec2(0.0, 0.0)
+        self.ou[e] = self.vzero()
 
     @ti.kernel
     def _k_begin_run(
@@ -557,9 +640,12 @@ class Solver(Stages, Readers, Snapshots):
         for e in range(self.E):
             self.live[e] = mask[e]
             if mask[e] == 1:
-                self.ball_imp[e] = ti.math.vec3(0.0, 0.0, 0.0)
+                self.ball_imp[e] = ti.Vector.zero(ti.f32, self.Q)
             if new_ctrl:
-                self.tube_ctrl[e] = ti.math.vec2(ctrl[e, 0], ctrl[e, 1])
+                c = ti.Vector.zero(ti.f32, 2 * (self.D - 1))
+                for k in ti.static(range(2 * (self.D - 1))):
+                    c[k] = ctrl[e, k]
+                self.tube_ctrl[e] = c
 
     @ti.kernel
     def _k_plan(
@@ -573,7 +659,10 @@ class Solver(Stages, Readers, Snapshots):
         for e in range(self.E):
             u = 0.0
             if self.ball_on[e]:
-                u = self.ball_v[e].norm() + ti.abs(self.ball_w[e]) * self.ball_r[e]
+                if ti.static(self.D == 2):
+                    u = self.ball_v[e].norm() + ti.abs(self.ball_w[e]) * self.ball_r[e]
+                else:
+                    u = self.ball_v[e].norm() + self.ball_w[e].norm() * self.ball_r[e]
             if self.emit_on[e]:
                 amp = self.prm[e, P_TURB_A]
                 jet = self.prm[e, P_JET] * (1.0 + amp * (ti.abs(self.ou[e][0]) + 2.0))
@@ -603,11 +692,20 @@ def _real(value: Any, name: str, lo: float, hi: float) -> float:
     return v
 
 
-def _vec2(value: Any, name: str) -> np.ndarray:
+def _vecn(value: Any, name: str, n: int) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair of numbers, got {value!r}") from None
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be a finite pair (x, y), got {value!r}")
+        raise ValueError(f"{name} must be {n} numbers, got {value!r}") from None
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        what = "a finite pair (x, y)" if n == 2 else f"{n} finite numbers"
+        raise ValueError(f"{name} must be {what}, got {value!r}")
     return a
+
+
+def _pair_of(value: Any, name: str) -> tuple[float, float]:
+    """A 3D tube's pair (x and z parts); a scalar 0 stands for (0, 0)."""
+    if np.isscalar(value) and not isinstance(value, (str, bytes)) and value == 0:
+        return (0.0, 0.0)
+    a = _vecn(value, name, 2)
+    return (float(a[0]), float(a[1]))

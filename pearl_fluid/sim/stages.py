@@ -8,12 +8,18 @@ substep stages; ``substep_body`` composes them, in order, into one substep, whic
 2. ``clear_grid``  per node
 3. ``p2g``         per particle: APIC momentum + stress (MLS-MPM) scattered with quadratic B-splines
 4. ``grid_update`` per node: momentum -> velocity, gravity, tube obstacle, walls, ball contacts
-5. ``ball_solve``  per env: implicit 3x3 solve for the ball's new velocity (rigid.py)
+5. ``ball_solve``  per env: implicit solve for the ball's new velocity (rigid.py)
 6. ``ball_apply``  per node: project the contact nodes onto the ball's new rigid velocity
 7. ``ball_move``   per env: Newton-Euler update of the ball, collisions with walls and tube
 8. ``g2p``         per particle: gather velocity and C, advect, update J / F, boundaries,
                    non-finite detection, removal through open sides
 9. ``compact``     per env: fill the holes of removed particles (the active set stays compact)
+
+One code path for 2D and 3D (``cfg.dim``): vectors and matrices have D components, the grid
+has D node axes, the B-spline stencil 3^D nodes and the box 2 D sides, all fixed at compile
+time, as in Taichi's mpm88 / mpm3d examples. The tube, emitter and ball (bodies.py) branch on
+the dimension with ``ti.static``, so each solver compiles only its own dimension's code; a 2D
+solver runs exactly the operations it ran before 3D existed (tests/sim/test_dim_generic.py).
 
 Particles of environment e occupy slots ``0 .. n_part[e] - 1`` of row e; the particle loops run
 over ``n_envs * max_e n_part[e]`` indices only. An environment is *live* when it is selected
@@ -23,56 +29,62 @@ is frozen in the state that produced the flag.
 
 import taichi as ti
 
+from .bodies import Bodies, nonfinite
 from .config import GHOST, SolverConfig
-from .emitter import axis, normal_pair, ou_step
+from .layout import (  # noqa: F401  (the parameter columns and flags are re-exported)
+    BOUNCE,
+    FLAG_CFL,
+    FLAG_NONFINITE,
+    N_PRM,
+    N_PRM_3D,
+    OPEN,
+    P_BETA,
+    P_BFLOOR,
+    P_BULK,
+    P_EMIT_MAT,
+    P_GX,
+    P_GY,
+    P_GZ,
+    P_JET,
+    P_JLAM,
+    P_JMU,
+    P_OUTLET,
+    P_TACC,
+    P_TALPHA,
+    P_TANG,
+    P_TOMEGA,
+    P_TSPEED,
+    P_TURB_A,
+    P_TURB_T,
+    P_TXMAX,
+    P_TXMIN,
+    P_TZMAX,
+    P_TZMIN,
+    P_VISC,
+    SKIN,
+    STICKY,
+    WALL,
+)
 from .materials import WATER, jelly_stress, water_stress
-from .rigid import ball_normal, box_sdf, contact_projector, rigid_jacobian
-
-vec2 = ti.math.vec2
-mat2 = ti.math.mat2
-
-# Columns of the per-environment parameter table ``prm`` (float32, SI units).
-P_GX, P_GY = 0, 1  # gravity, m/s^2
-P_BULK = 2  # water bulk modulus K = rho0 c^2, Pa
-P_VISC = 3  # water dynamic viscosity, Pa*s
-P_JMU, P_JLAM = 4, 5  # jelly Lame parameters, Pa
-P_EMIT_MAT = 6  # material code of emitted particles
-P_JET = 7  # jet speed, m/s
-P_OUTLET = 8  # outlet width, m
-P_TURB_A, P_TURB_T = 9, 10  # turbulence amplitude (-), time scale (s)
-P_BETA = 11  # tangential coupling (-)
-P_TACC, P_TALPHA = 12, 13  # tube acceleration limits, m/s^2 and rad/s^2
-P_TSPEED, P_TOMEGA = 14, 15  # tube velocity limits, m/s and rad/s
-P_TXMIN, P_TXMAX = 16, 17  # tube position limits, m
-P_TANG = 18  # tube angle limit, rad
-P_BFLOOR = 19  # height of the net that catches the ball (water passes), m; 0 = none
-N_PRM = 20
-
-# Fault flags of an environment.
-FLAG_NONFINITE = 1  # a particle or the ball left the finite numbers
-FLAG_CFL = 2  # a particle moved more than one cell in one substep (the state is not trustworthy)
-
-OPEN, WALL, STICKY, BOUNCE = 0, 1, 2, 3
-SKIN = 0.3  # ball skin in particle spacings (see Stages.__init__)
-
-
-@ti.func
-def _nonfinite(a: ti.f32) -> ti.i32:
-    # Exponent bits all set = inf or NaN; a bit test survives fast-math (comparisons may not).
-    return ti.cast((ti.bit_cast(a, ti.u32) & ti.u32(0x7F800000)) == ti.u32(0x7F800000), ti.i32)
+from .rigid import ball_normal
 
 
 @ti.data_oriented
-class Stages:
+class Stages(Bodies):
     """Fields and substep stages; the public API is ``Solver`` (solver.py)."""
 
     def __init__(self, cfg: SolverConfig) -> None:
         self.cfg = cfg
         E, P = cfg.n_envs, cfg.max_particles
+        D = self.D = int(cfg.dim)
+        self.Q = 3 if D == 2 else 6  # generalized velocity of the ball: (V, omega)
         self.E, self.P = E, P
-        self.nx, self.ny = cfg.cells
-        self.NX, self.NY = self.nx + 2 * GHOST + 1, self.ny + 2 * GHOST + 1
-        self.width, self.height = float(cfg.domain[0]), float(cfg.domain[1])
+        self.cells = tuple(int(c) for c in cfg.cells)
+        self.N = tuple(c + 2 * GHOST + 1 for c in self.cells)  # nodes per axis, ghosts included
+        self.nx, self.ny = self.cells[0], self.cells[1]
+        self.NX, self.NY = self.N[0], self.N[1]
+        self.domain = tuple(float(d) for d in cfg.domain)
+        self.width, self.height = self.domain[0], self.domain[1]
         self.dx = float(cfg.dx)
         self.inv_dx = 1.0 / self.dx
         self.dt = float(cfg.dt)
@@ -84,10 +96,10 @@ class Stages:
         # (L_x / n_x) x (L_y / n_y), and the emitter's rows span the outlet width w, so its
         # particles are s x (w / n_row) (emitter.py). A fixed mass rho0 s^2 would make a block
         # up to s / (2 L) heavier or lighter per side (+3.1 % for 0.1 m at s = 3.9 mm) and the
-        # jet's flux a staircase in w.
-        self.p_vol = self.spacing**2  # nominal particle area at rest, m^2 (per unit depth)
-        self.p_mass = cfg.density * self.p_vol  # nominal particle mass, kg/m
-        self.bc = cfg.boundary_codes()  # (left, right, bottom, top)
+        # jet's flux a staircase in w. (In 3D: volumes, s^3, and the outlet is a disc.)
+        self.p_vol = self.spacing**D  # nominal particle area (2D, per unit depth) / volume, m^D
+        self.p_mass = cfg.density * self.p_vol  # nominal particle mass, kg/m (2D) or kg
+        self.bc = cfg.boundary_codes()  # (left, right, bottom, top[, front, back])
         self.max_speed = float(cfg.max_speed)
         self.tube_len = float(cfg.tube_length)
         self.tube_wall = float(cfg.tube_wall)
@@ -98,14 +110,16 @@ class Stages:
         # calibrated on fixed submerged balls (docs/sim.md, "Skin"); the geometric argument
         # alone would say 0.5 spacing, which overshoots by 5-20 %.
         self.skin = SKIN * self.spacing
+        self.n_prm = N_PRM if D == 2 else N_PRM_3D
         f32, i32 = ti.f32, ti.i32
+        vec = ti.Vector.field
         # ---- particles (E, P) ----
-        self.x = ti.Vector.field(2, f32, (E, P))  # position, m
-        self.v = ti.Vector.field(2, f32, (E, P))  # velocity, m/s
-        self.C = ti.Matrix.field(2, 2, f32, (E, P))  # APIC affine velocity matrix, 1/s
-        self.F = ti.Matrix.field(2, 2, f32, (E, P))  # deformation gradient (jelly), -
+        self.x = vec(D, f32, (E, P))  # position, m
+        self.v = vec(D, f32, (E, P))  # velocity, m/s
+        self.C = ti.Matrix.field(D, D, f32, (E, P))  # APIC affine velocity matrix, 1/s
+        self.F = ti.Matrix.field(D, D, f32, (E, P))  # deformation gradient (jelly), -
         self.J = ti.field(f32, (E, P))  # volume ratio, -
-        self.vol = ti.field(f32, (E, P))  # rest area, m^2 (mass rho0 * vol, kg/m)
+        self.vol = ti.field(f32, (E, P))  # rest area (volume), m^D (mass rho0 * vol)
         self.mat = ti.field(i32, (E, P))  # material code
         self.n_part = ti.field(i32, E)  # active particles per env
         self.n_max = ti.field(i32, ())  # max of n_part over live envs (particle loop bound)
@@ -113,11 +127,11 @@ class Stages:
         self.dead = ti.field(i32, (E, P))  # slots removed in this substep
         self.n_dead = ti.field(i32, E)
         self.dropped = ti.field(i32, E)  # particles not emitted because the pool was full
-        # ---- grid (E, NX, NY): node (i, j) sits at ((i - GHOST) dx, (j - GHOST) dx) ----
-        self.grid_v = ti.Vector.field(2, f32, (E, self.NX, self.NY))  # momentum, then velocity
-        self.grid_m = ti.field(f32, (E, self.NX, self.NY))  # mass, kg/m
+        # ---- grid (E, *N): node I sits at (I - GHOST) dx ----
+        self.grid_v = vec(D, f32, (E, *self.N))  # momentum, then velocity
+        self.grid_m = ti.field(f32, (E, *self.N))  # mass, kg/m (2D) or kg
         # ---- per-env parameters and flags ----
-        self.prm = ti.field(f32, (E, N_PRM))
+        self.prm = ti.field(f32, (E, self.n_prm))
         self.seed = ti.field(ti.u32, E)  # turbulence seed
         self.counter = ti.field(ti.u32, E)  # substeps drawn from the seed so far
         self.flags = ti.field(i32, E)  # FLAG_* bits
@@ -126,36 +140,46 @@ class Stages:
         self.dt_e = ti.field(f32, E)  # substep of env e, s
         self.n_sub = ti.field(i32, E)  # substeps env e takes in this run
         self.sub_i = ti.field(i32, ())  # substeps of this run taken so far
-        # ---- ball ----
+        # ---- ball (angular velocity: a scalar in 2D, a 3-vector in 3D) ----
+        W = 1 if D == 2 else 3
         self.ball_on = ti.field(i32, E)
         self.ball_fixed = ti.field(i32, E)
-        self.ball_x = ti.Vector.field(2, f32, E)  # centre, m
-        self.ball_v = ti.Vector.field(2, f32, E)  # velocity, m/s
-        self.ball_ang = ti.field(f32, E)  # angle, rad
-        self.ball_w = ti.field(f32, E)  # angular velocity, rad/s
+        self.ball_x = vec(D, f32, E)  # centre, m
+        self.ball_v = vec(D, f32, E)  # velocity, m/s
+        self.ball_w = ti.field(f32, E) if W == 1 else vec(3, f32, E)  # angular velocity, rad/s
         self.ball_r = ti.field(f32, E)  # radius, m
-        self.ball_m = ti.field(f32, E)  # mass, kg/m
-        self.ball_A = ti.Matrix.field(3, 3, f32, E)  # contact system matrix (rigid.py)
-        self.ball_b = ti.Vector.field(3, f32, E)  # contact system right-hand side
-        self.ball_xn = ti.Vector.field(2, f32, E)  # centre after this substep, m
-        self.ball_vn = ti.Vector.field(2, f32, E)  # velocity after this substep, m/s
-        self.ball_wn = ti.field(f32, E)  # angular velocity after this substep, rad/s
+        self.ball_m = ti.field(f32, E)  # mass, kg/m (2D) or kg
+        self.ball_A = ti.Matrix.field(self.Q, self.Q, f32, E)  # contact system (rigid.py)
+        self.ball_b = vec(self.Q, f32, E)  # contact system right-hand side
+        self.ball_xn = vec(D, f32, E)  # centre after this substep, m
+        self.ball_vn = vec(D, f32, E)  # velocity after this substep, m/s
+        self.ball_wn = ti.field(f32, E) if W == 1 else vec(3, f32, E)  # after this substep
         self.ball_pending = ti.field(i32, E)  # 1 = ball_*n not yet committed
-        self.ball_imp = ti.Vector.field(3, f32, E)  # fluid-on-ball impulse this run: N*s/m, N*s
+        self.ball_imp = vec(self.Q, f32, E)  # fluid-on-ball impulse this run: momentum, L
         # ---- tube and emitter ----
         self.tube_on = ti.field(i32, E)
-        self.tube_x = ti.field(f32, E)  # base position on the floor, m
-        self.tube_vx = ti.field(f32, E)  # m/s
-        self.tube_ang = ti.field(f32, E)  # angle from vertical, rad (CCW +)
-        self.tube_w = ti.field(f32, E)  # angular velocity, rad/s
-        self.tube_ax = ti.Vector.field(2, f32, E)  # unit axis (-sin angle, cos angle)
-        self.tube_ctrl = ti.Vector.field(2, f32, E)  # commanded (m/s^2, rad/s^2)
+        self.tube_ax = vec(D, f32, E)  # unit axis
+        self.tube_ctrl = vec(2 * (D - 1), f32, E)  # commanded (m/s^2 ..., rad/s^2 ...)
         self.emit_on = ti.field(i32, E)
-        self.emit_pos = ti.Vector.field(2, f32, E)  # outlet centre, m
-        self.emit_ang = ti.field(f32, E)  # jet direction from vertical, rad
-        self.emit_vel = ti.Vector.field(2, f32, E)  # outlet velocity of the nozzle, m/s
+        self.emit_pos = vec(D, f32, E)  # outlet centre, m
+        self.emit_vel = vec(D, f32, E)  # outlet velocity of the nozzle, m/s
         self.emit_travel = ti.field(f32, E)  # jet advance since the last row, m
-        self.ou = ti.Vector.field(2, f32, E)  # turbulence state (speed, direction), -
+        self.ou = vec(D, f32, E)  # turbulence state (speed, direction[s]), -
+        if D == 2:
+            self.ball_ang = ti.field(f32, E)  # angle, rad
+            self.tube_x = ti.field(f32, E)  # base position on the floor, m
+            self.tube_vx = ti.field(f32, E)  # m/s
+            self.tube_ang = ti.field(f32, E)  # angle from vertical, rad (CCW +)
+            self.tube_w = ti.field(f32, E)  # angular velocity, rad/s
+            self.emit_ang = ti.field(f32, E)  # jet direction from vertical, rad
+        else:
+            self.ball_q = vec(4, f32, E)  # orientation, unit quaternion (w, x, y, z)
+            self.tube_p = vec(2, f32, E)  # base position (x, z) on the floor, m
+            self.tube_pv = vec(2, f32, E)  # its velocity, m/s
+            self.tube_t = vec(2, f32, E)  # tilts about z and about x, rad
+            self.tube_tw = vec(2, f32, E)  # their rates, rad/s
+            self.emit_dir = vec(3, f32, E)  # jet direction (unit)
+            self.ball_q.fill((1.0, 0.0, 0.0, 0.0))
         self.vol.fill(self.p_vol)  # every slot starts as a nominal particle
         self.dt_e.fill(self.dt)
 
@@ -166,47 +190,36 @@ class Stages:
         return self.live[e] == 1 and self.flags[e] == 0 and self.sub_i[None] < self.n_sub[e]
 
     @ti.func
-    def tube_geometry(self, e):
-        """Tube base (m), axis (unit) and half width (m) of env e."""
-        base = vec2(self.tube_x[e], 0.0)
-        ax = self.tube_ax[e]  # cached axis(angle): no sin/cos per particle and node
-        half_w = 0.5 * self.prm[e, P_OUTLET] + self.tube_wall
-        return base, ax, half_w
+    def gidx(self, e, I):
+        """Grid index (e, I) of node I (array index, D ints) of env e."""
+        if ti.static(self.D == 2):
+            return ti.Vector([e, I[0], I[1]])
+        else:
+            return ti.Vector([e, I[0], I[1], I[2]])
 
     @ti.func
-    def near_tube(self, e, p):
-        """Cheap test: p within the tube's bounding circle (most points are not)."""
-        base, ax, half_w = self.tube_geometry(e)
-        d = p - (base + 0.5 * self.tube_len * ax)
-        rb = 0.5 * self.tube_len + half_w
-        return self.tube_on[e] == 1 and d.dot(d) < rb * rb
-
-    @ti.func
-    def tube_sdf(self, e, p):
-        base, ax, half_w = self.tube_geometry(e)
-        return box_sdf(p, base + 0.5 * self.tube_len * ax, ax, half_w, 0.5 * self.tube_len)
-
-    @ti.func
-    def tube_velocity(self, e, p):
-        """Rigid velocity (m/s) of the tube at point p (m): v_base + omega x (p - base)."""
-        r = p - vec2(self.tube_x[e], 0.0)
-        return vec2(self.tube_vx[e] - self.tube_w[e] * r.y, self.tube_w[e] * r.x)
+    def node_of(self, G):
+        """Node index I (D ints) of a grid index G = (e, I)."""
+        if ti.static(self.D == 2):
+            return ti.Vector([G[1], G[2]])
+        else:
+            return ti.Vector([G[1], G[2], G[3]])
 
     @ti.func
     def walls(self, I, v):
         """Boundary condition of grid node I (array index) on velocity v (m/s)."""
-        for side in ti.static(range(4)):
+        for side in ti.static(range(2 * self.D)):
             code = ti.static(self.bc[side])
             if ti.static(code != OPEN):
-                d = ti.static(side // 2)  # axis 0 = x (left/right), 1 = y (bottom/top)
+                d = ti.static(side // 2)  # axis 0 = x (left/right), 1 = y (bottom/top), 2 = z
                 lower = ti.static(side % 2 == 0)
-                n_cells = ti.static(self.nx if d == 0 else self.ny)
+                n_cells = ti.static(self.cells[d])
                 idx = I[d] - GHOST
                 hit = idx <= 0 if ti.static(lower) else idx >= n_cells
                 if hit:
                     outward = -v[d] if ti.static(lower) else v[d]
                     if ti.static(code == STICKY):
-                        v = vec2(0.0, 0.0)
+                        v = self.vzero()
                     elif outward > 0:
                         if ti.static(code == WALL):
                             v[d] = 0.0
@@ -214,92 +227,9 @@ class Stages:
                             v[d] = -v[d]
         return v
 
-    # ------------------------------------------------------------------ 1. per env
-    @ti.func
-    def env_begin(self, e):
-        dt = self.dt_e[e]
-        if self.tube_on[e]:
-            # Clamped accelerations, then clamped velocities, then position/angle limits.
-            a = ti.math.clamp(self.tube_ctrl[e][0], -self.prm[e, P_TACC], self.prm[e, P_TACC])
-            al = ti.math.clamp(self.tube_ctrl[e][1], -self.prm[e, P_TALPHA], self.prm[e, P_TALPHA])
-            vs, ws = self.prm[e, P_TSPEED], self.prm[e, P_TOMEGA]
-            vx = ti.math.clamp(self.tube_vx[e] + a * dt, -vs, vs)
-            w = ti.math.clamp(self.tube_w[e] + al * dt, -ws, ws)
-            x = self.tube_x[e] + vx * dt
-            ang = self.tube_ang[e] + w * dt
-            xmin, xmax, alim = self.prm[e, P_TXMIN], self.prm[e, P_TXMAX], self.prm[e, P_TANG]
-            if x < xmin or x > xmax:
-                x = ti.math.clamp(x, xmin, xmax)
-                vx = 0.0
-            if ang < -alim or ang > alim:
-                ang = ti.math.clamp(ang, -alim, alim)
-                w = 0.0
-            self.tube_x[e], self.tube_vx[e], self.tube_ang[e], self.tube_w[e] = x, vx, ang, w
-            self.tube_ax[e] = axis(ang)
-            base, ax, _half_w = self.tube_geometry(e)
-            self.emit_pos[e] = base + self.tube_len * ax
-            self.emit_ang[e] = ang
-            self.emit_vel[e] = self.tube_velocity(e, self.emit_pos[e])
-        if self.emit_on[e]:
-            self.emit(e)
-        if self.ball_on[e]:
-            if self.ball_fixed[e]:
-                self.ball_v[e] = vec2(0.0, 0.0)
-                self.ball_w[e] = 0.0
-            else:
-                self.ball_v[e] += dt * vec2(self.prm[e, P_GX], self.prm[e, P_GY])
-            # side of the node square that covers the ball (ball_apply loops over it)
-            ti.atomic_max(
-                self.n_box[None],
-                2 * ti.cast(ti.ceil((self.ball_r[e] + self.skin) * self.inv_dx), ti.i32) + 4,
-            )
-            self.ball_A[e] = ti.Matrix.zero(ti.f32, 3, 3)
-            self.ball_b[e] = ti.Vector.zero(ti.f32, 3)
-        ti.atomic_max(self.n_max[None], self.n_part[e])
-
-    @ti.func
-    def emit(self, e):
-        """Advance the OU turbulence and release the rows of particles the jet has pushed out."""
-        dt, s = self.dt_e[e], self.spacing
-        ctr = self.counter[e]
-        self.counter[e] = ctr + ti.u32(1)
-        xi = ou_step(self.ou[e], normal_pair(self.seed[e], ctr), dt, self.prm[e, P_TURB_T])
-        self.ou[e] = xi
-        amp = self.prm[e, P_TURB_A]
-        speed = ti.math.clamp(self.prm[e, P_JET] * (1.0 + amp * xi[0]), 0.0, self.max_speed)
-        d = axis(self.emit_ang[e] + amp * xi[1])
-        perp = vec2(d.y, -d.x)
-        vel = self.emit_vel[e] + speed * d
-        width = self.prm[e, P_OUTLET]
-        n_row = ti.max(1, ti.cast(ti.round(width / s), ti.i32))
-        h = width / n_row  # spacing across the jet: a row spans the outlet exactly, m
-        area = s * h  # rest area of an emitted particle (rows are s apart along the jet), m^2
-        mat = ti.cast(self.prm[e, P_EMIT_MAT], ti.i32)
-        travel = self.emit_travel[e] + speed * dt
-        n = self.n_part[e]
-        while travel >= s:
-            travel -= s
-            for r in range(n_row):
-                p = self.emit_pos[e] + (r - 0.5 * (n_row - 1)) * h * perp + travel * d
-                inside = 0.0 <= p.x <= self.width and 0.0 <= p.y <= self.height
-                if inside:
-                    if n < self.P:
-                        self.x[e, n] = p
-                        self.v[e, n] = vel
-                        self.C[e, n] = ti.Matrix.zero(ti.f32, 2, 2)
-                        self.F[e, n] = ti.Matrix.identity(ti.f32, 2)
-                        self.J[e, n] = 1.0
-                        self.vol[e, n] = area
-                        self.mat[e, n] = mat
-                        n += 1
-                    else:
-                        self.dropped[e] += 1
-        self.n_part[e] = n
-        self.emit_travel[e] = travel
-
     @ti.kernel
     def _k_set_rest_area(self, e: ti.i32, i0: ti.i32, n: ti.i32, area: ti.f32):
-        """Rest area (m^2) of the particles i0 .. i0 + n - 1 of env e (scene building)."""
+        """Rest area (volume, m^D) of the particles i0 .. i0 + n - 1 of env e (scene building)."""
         for k in range(n):
             self.vol[e, i0 + k] = area
 
@@ -313,14 +243,22 @@ class Stages:
         w = [0.5 * (1.5 - fx) ** 2, 0.75 - (fx - 1.0) ** 2, 0.5 * (fx - 0.5) ** 2]
         # Live particles are inside the domain, so the clamp is a no-op there; it guarantees
         # no out-of-grid access whatever a particle does.
-        gb = ti.math.clamp(base + GHOST, 0, ti.math.ivec2(self.NX - 3, self.NY - 3))
+        gb = ti.math.clamp(base + GHOST, 0, self.stencil_top())
         return gb, fx, w
+
+    @ti.func
+    def stencil_top(self):
+        """The largest base node of a 3-node stencil, per axis (array index)."""
+        if ti.static(self.D == 2):
+            return ti.math.ivec2(self.NX - 3, self.NY - 3)
+        else:
+            return ti.math.ivec3(self.NX - 3, self.NY - 3, self.N[2] - 3)
 
     @ti.func
     def p2g(self, e, i):
         xp, vp, Cp = self.x[e, i], self.v[e, i], self.C[e, i]
         gb, fx, w = self.stencil(xp)
-        stress = ti.Matrix.zero(ti.f32, 2, 2)
+        stress = ti.Matrix.zero(ti.f32, self.D, self.D)
         if self.mat[e, i] == WATER:
             stress = water_stress(self.J[e, i], Cp, self.prm[e, P_BULK], self.prm[e, P_VISC])
         else:
@@ -329,148 +267,42 @@ class Stages:
         mass = self.rho0 * vol
         affine = (-self.dt_e[e] * vol * 4.0 * self.inv_dx**2) * stress + mass * Cp
         mom = mass * vp
-        for off in ti.static(ti.grouped(ti.ndrange(3, 3))):
+        for off in ti.static(ti.grouped(ti.ndrange(*((3,) * self.D)))):
             dpos = (ti.cast(off, ti.f32) - fx) * self.dx
-            weight = w[off[0]][0] * w[off[1]][1]
-            I = gb + off
-            self.grid_v[e, I[0], I[1]] += weight * (mom + affine @ dpos)
-            self.grid_m[e, I[0], I[1]] += weight * mass
+            weight = w[off[0]][0]  # the product of the per-axis weights
+            for d in ti.static(range(1, self.D)):
+                weight *= w[off[d]][d]
+            gi = self.gidx(e, gb + off)
+            self.grid_v[gi] += weight * (mom + affine @ dpos)
+            self.grid_m[gi] += weight * mass
 
     # ------------------------------------------------------------------ 4-6. grid
     @ti.func
-    def node_pos(self, i, j):
-        return vec2((i - GHOST) * self.dx, (j - GHOST) * self.dx)
+    def node_pos(self, I):
+        p = self.vzero()
+        for d in ti.static(range(self.D)):
+            p[d] = (I[d] - GHOST) * self.dx
+        return p
 
     @ti.func
-    def ball_contact(self, e, p, v):
-        """Whether the fluid at node position p with velocity v approaches the ball, and the
-        node's offset r from the centre and outward normal n."""
-        r = p - self.ball_x[e]
-        n = vec2(0.0, 1.0)
-        hit = False
-        Rs = self.ball_r[e] + self.skin
-        if self.ball_on[e] == 1 and r.dot(r) < Rs * Rs:  # cheap test first: most nodes fail
-            n = ball_normal(r)
-            u = self.ball_v[e] + self.ball_w[e] * vec2(-r.y, r.x)
-            hit = (v - u).dot(n) < 0
-        return hit, r, n
-
-    @ti.func
-    def grid_update(self, e, i, j):
-        m = self.grid_m[e, i, j]
+    def grid_update(self, e, I):
+        gi = self.gidx(e, I)
+        m = self.grid_m[gi]
         if m > 0:
-            v = self.grid_v[e, i, j] / m + self.dt_e[e] * vec2(self.prm[e, P_GX], self.prm[e, P_GY])
-            p = self.node_pos(i, j)
+            v = self.grid_v[gi] / m + self.dt_e[e] * self.gravity(e)
+            p = self.node_pos(I)
             if self.near_tube(e, p):
-                sd = self.tube_sdf(e, p)
-                if sd[0] < 0:
-                    n = vec2(sd[1], sd[2])
+                sd, n = self.tube_sdf(e, p)
+                if sd < 0:
                     ut = self.tube_velocity(e, p)
                     vn = (v - ut).dot(n)
                     if vn < 0:
                         v -= vn * n
-            v = self.walls(ti.math.ivec2(i, j), v)
-            self.grid_v[e, i, j] = v
+            v = self.walls(I, v)
+            self.grid_v[gi] = v
             hit, r, n = self.ball_contact(e, p, v)
             if hit:
-                G = rigid_jacobian(r)
-                PG = contact_projector(n, self.prm[e, P_BETA]) @ G
-                self.ball_A[e] += m * (G.transpose() @ PG)
-                self.ball_b[e] += m * (PG.transpose() @ v)
-
-    @ti.func
-    def ball_solve(self, e):
-        """Implicit contact solve: (M_b + A) q' = M_b q + b (rigid.py); q' = 0 when fixed."""
-        q = ti.math.vec3(self.ball_v[e][0], self.ball_v[e][1], self.ball_w[e])
-        if not self.ball_fixed[e]:
-            M = self.ball_m[e]
-            Ib = 0.5 * M * self.ball_r[e] ** 2
-            Mb = ti.Matrix([[M, 0.0, 0.0], [0.0, M, 0.0], [0.0, 0.0, Ib]], ti.f32)
-            q = (Mb + self.ball_A[e]).inverse() @ (Mb @ q + self.ball_b[e])
-        return q
-
-    @ti.func
-    def ball_apply(self, e, i, j, q):
-        m = self.grid_m[e, i, j]
-        if m > 0:
-            v = self.grid_v[e, i, j]
-            hit, r, n = self.ball_contact(e, self.node_pos(i, j), v)
-            if hit:
-                G = rigid_jacobian(r)
-                v_new = v - contact_projector(n, self.prm[e, P_BETA]) @ (v - G @ q)
-                dp = m * (v - v_new)  # momentum given to the ball, kg*m/s per m
-                self.ball_imp[e] += ti.math.vec3(dp[0], dp[1], r[0] * dp[1] - r[1] * dp[0])
-                self.grid_v[e, i, j] = self.walls(ti.math.ivec2(i, j), v_new)
-
-    # ------------------------------------------------------------------ 7. ball
-    @ti.func
-    def ball_move(self, e, q):
-        """Newton-Euler step with the solved velocity q; the result waits in ball_*n until
-        ``commit_ball`` (other threads still read the old state in this substep)."""
-        dt, R = self.dt_e[e], self.ball_r[e]
-        v = vec2(q[0], q[1])
-        w = q[2]
-        x = self.ball_x[e] + dt * v
-        if self.tube_on[e]:
-            sd = self.tube_sdf(e, x)
-            if sd[0] < R:
-                n = vec2(sd[1], sd[2])
-                x += (R - sd[0]) * n
-                vn = (v - self.tube_velocity(e, x - R * n)).dot(n)
-                if vn < 0:
-                    v -= vn * n
-        for side in ti.static(range(4)):
-            code = ti.static(self.bc[side])
-            if ti.static(code != OPEN or self.ball_in_box):
-                d = ti.static(side // 2)
-                lower = ti.static(side % 2 == 0)
-                hi = ti.static(self.width if d == 0 else self.height)
-                pen = R - x[d] if ti.static(lower) else x[d] + R - hi
-                if pen > 0:
-                    x[d] += pen if ti.static(lower) else -pen
-                    outward = -v[d] if ti.static(lower) else v[d]
-                    if outward > 0:
-                        v[d] = -v[d] if ti.static(code == BOUNCE) else 0.0
-        # The net: an obstacle for the ball only (water passes through), checked every
-        # substep so a falling ball never sinks through it between control steps. It catches
-        # the ball: a ball pressed into it stops (no slip, no spin), as in a hand. A slip
-        # contact would let a ball that lands with any sideways speed slide along the net
-        # and out through an open side, since nothing else in the seed's box holds it.
-        pen_net = self.prm[e, P_BFLOOR] + R - x[1]
-        if self.prm[e, P_BFLOOR] > 0 and pen_net > 0:
-            x[1] += pen_net
-            if v[1] < 0:
-                v = vec2(0.0, 0.0)
-                w = 0.0
-        if self.ball_fixed[e]:
-            x = self.ball_x[e]
-            v = vec2(0.0, 0.0)
-            w = 0.0
-        bad = _nonfinite(x[0]) | _nonfinite(x[1]) | _nonfinite(v[0]) | _nonfinite(v[1])
-        if bad | _nonfinite(w):
-            self.flags[e] |= FLAG_NONFINITE
-        elif ti.max(ti.abs(v[0]), ti.abs(v[1]), ti.abs(w) * R) * dt > self.dx:
-            # A ball that crosses more than a cell per substep (or whose rim does) has left
-            # the regime the contact solve assumes: flag it like such a particle.
-            self.flags[e] |= FLAG_CFL
-        # A ball whose centre has left by an open side is out of the simulation: it stays
-        # where it crossed, at rest (falling on forever would only overflow).
-        if x[0] < 0.0 or x[0] > self.width or x[1] < 0.0 or x[1] > self.height:
-            v = vec2(0.0, 0.0)
-            w = 0.0
-        self.ball_xn[e], self.ball_vn[e], self.ball_wn[e] = x, v, w
-        self.ball_pending[e] = 1
-
-    @ti.func
-    def commit_ball(self, e):
-        if self.ball_pending[e]:
-            self.ball_x[e], self.ball_v[e], self.ball_w[e] = (
-                self.ball_xn[e],
-                self.ball_vn[e],
-                self.ball_wn[e],
-            )
-            self.ball_ang[e] += self.dt_e[e] * self.ball_wn[e]
-            self.ball_pending[e] = 0
+                self.ball_gather(e, m, r, n, v)
 
     # ------------------------------------------------------------------ 8. G2P
     @ti.func
@@ -478,12 +310,14 @@ class Stages:
         dt = self.dt_e[e]
         xp = self.x[e, i]
         gb, fx, w = self.stencil(xp)
-        new_v = vec2(0.0, 0.0)
-        new_C = ti.Matrix.zero(ti.f32, 2, 2)
-        for off in ti.static(ti.grouped(ti.ndrange(3, 3))):
+        new_v = self.vzero()
+        new_C = ti.Matrix.zero(ti.f32, self.D, self.D)
+        for off in ti.static(ti.grouped(ti.ndrange(*((3,) * self.D)))):
             dpos = (ti.cast(off, ti.f32) - fx) * self.dx
-            weight = w[off[0]][0] * w[off[1]][1]
-            gv = self.grid_v[e, gb[0] + off[0], gb[1] + off[1]]
+            weight = w[off[0]][0]  # the product of the per-axis weights
+            for d in ti.static(range(1, self.D)):
+                weight *= w[off[d]][d]
+            gv = self.grid_v[self.gidx(e, gb + off)]
             new_v += weight * gv
             new_C += (4.0 * self.inv_dx**2 * weight) * gv.outer_product(dpos)
         xn = xp + dt * new_v
@@ -491,15 +325,15 @@ class Stages:
         if self.mat[e, i] == WATER:
             Jn = ti.min(self.J[e, i] * (1.0 + dt * new_C.trace()), 1.0)  # no tension
         else:
-            Fn = (ti.Matrix.identity(ti.f32, 2) + dt * new_C) @ self.F[e, i]
+            Fn = (ti.Matrix.identity(ti.f32, self.D) + dt * new_C) @ self.F[e, i]
             self.F[e, i] = Fn
             Jn = Fn.determinant()
         # Obstacles: a particle that ended inside the tube or the ball goes to its surface
         # (a position fix only; the grid projection already handled the momentum).
         if self.near_tube(e, xn):
-            sd = self.tube_sdf(e, xn)
-            if sd[0] < 0:
-                xn -= sd[0] * vec2(sd[1], sd[2])
+            sd, n = self.tube_sdf(e, xn)
+            if sd < 0:
+                xn -= sd * n
         if self.ball_on[e]:
             r = xn - self.ball_xn[e]  # the ball's position at the end of this substep
             Rs = self.ball_r[e] + self.skin
@@ -507,11 +341,11 @@ class Stages:
                 xn = self.ball_xn[e] + (self.ball_r[e] + self.skin) * ball_normal(r)
         # Box sides: open -> remove; others -> keep inside (bounce also reflects).
         gone = 0
-        for side in ti.static(range(4)):
+        for side in ti.static(range(2 * self.D)):
             code = ti.static(self.bc[side])
             d = ti.static(side // 2)
             lower = ti.static(side % 2 == 0)
-            hi = ti.static(self.width if d == 0 else self.height)
+            hi = ti.static(self.domain[d])
             out = xn[d] < 0.0 if ti.static(lower) else xn[d] > hi
             if out:
                 if ti.static(code == OPEN):
@@ -520,10 +354,15 @@ class Stages:
                     xn[d] = 0.0 if ti.static(lower) else hi
                     if ti.static(code == BOUNCE):
                         new_v[d] = -new_v[d]
-        # inf or NaN in any term makes the sum inf or NaN: one bit test instead of five
-        if _nonfinite(xn[0] + xn[1] + new_v[0] + new_v[1] + Jn):
+        # inf or NaN in any term makes the sum inf or NaN: one bit test instead of 2 D + 1
+        acc = xn[0]
+        for d in ti.static(range(1, self.D)):
+            acc += xn[d]
+        for d in ti.static(range(self.D)):
+            acc += new_v[d]
+        if nonfinite(acc + Jn):
             self.flags[e] |= FLAG_NONFINITE
-        elif ti.max(ti.abs(new_v[0]), ti.abs(new_v[1])) * dt > self.dx:
+        elif ti.abs(new_v).max() * dt > self.dx:
             self.flags[e] |= FLAG_CFL
         self.x[e, i], self.v[e, i], self.C[e, i], self.J[e, i] = xn, new_v, new_C, Jn
         if gone:
@@ -585,43 +424,45 @@ class Stages:
             for e in range(self.E):
                 if self.is_live(e):
                     self.begin_env(e)
-                    for i, j in ti.ndrange(self.NX, self.NY):
-                        self.grid_v[e, i, j] = vec2(0.0, 0.0)
-                        self.grid_m[e, i, j] = 0.0
+                    for I in ti.grouped(ti.ndrange(*self.N)):
+                        self.grid_v[self.gidx(e, I)] = self.vzero()
+                        self.grid_m[self.gidx(e, I)] = 0.0
                     for i in range(self.n_part[e]):
                         self.p2g(e, i)
-                    for i, j in ti.ndrange(self.NX, self.NY):
-                        self.grid_update(e, i, j)
+                    for I in ti.grouped(ti.ndrange(*self.N)):
+                        self.grid_update(e, I)
                     if self.ball_on[e]:
                         q = self.ball_solve(e)
                         nb = self.n_box[None]
-                        for a, b in ti.ndrange(nb, nb):
-                            self.ball_node(e, a, b, nb, q)
+                        for A in ti.grouped(ti.ndrange(*((nb,) * self.D))):
+                            self.ball_node(e, A, nb, q)
                         self.ball_move(e, q)
                     for i in range(self.n_part[e]):
                         self.g2p(e, i)
         else:
-            for e, i, j in self.grid_m:  # 1-2: per-env begin (on node 0, 0) + clear grid
+            for G in ti.grouped(self.grid_m):  # 1-2: per-env begin (on node 0) + clear grid
+                e = G[0]
                 if self.is_live(e):
-                    if i == 0 and j == 0:
+                    if self.node_of(G).sum() == 0:
                         self.begin_env(e)
-                    self.grid_v[e, i, j] = vec2(0.0, 0.0)
-                    self.grid_m[e, i, j] = 0.0
+                    self.grid_v[G] = self.vzero()
+                    self.grid_m[G] = 0.0
             for k in range(self.E * self.n_max[None]):  # 3: P2G
                 e, i = k // self.n_max[None], k % self.n_max[None]
                 if self.is_live(e) and i < self.n_part[e]:
                     self.p2g(e, i)
-            for e, i, j in self.grid_m:  # 4: grid update, contact sums
-                if self.is_live(e):
-                    self.grid_update(e, i, j)
-            for k in range(self.E * self.n_box[None] ** 2):  # 5-7: ball solve, apply, move
-                # only the nodes of the square around each ball (each node visited once)
-                nb = self.n_box[None]
-                e, a, b = k // (nb * nb), (k // nb) % nb, k % nb
+            for G in ti.grouped(self.grid_m):  # 4: grid update, contact sums
+                if self.is_live(G[0]):
+                    self.grid_update(G[0], self.node_of(G))
+            nb = self.n_box[None]
+            for k in range(self.E * nb**self.D):  # 5-7: ball solve, apply, move
+                # only the nodes of the square (cube) around each ball, each visited once
+                e = k // nb**self.D
+                A = self.box_offset(k, nb)
                 if self.is_live(e) and self.ball_on[e]:
-                    q = self.ball_solve(e)  # tiny 3x3 solve, repeated per node: no extra pass
-                    self.ball_node(e, a, b, nb, q)
-                    if a == 0 and b == 0:
+                    q = self.ball_solve(e)  # tiny solve, repeated per node: no extra pass
+                    self.ball_node(e, A, nb, q)
+                    if A.sum() == 0:
                         self.ball_move(e, q)
             for k in range(self.E * self.n_max[None]):  # 8: G2P
                 e, i = k // self.n_max[None], k % self.n_max[None]
@@ -637,12 +478,27 @@ class Stages:
         self.env_begin(e)
 
     @ti.func
-    def ball_node(self, e, a, b, nb, q):
-        """Stage 6 at node (a, b) of the nb x nb square around env e's ball."""
+    def box_offset(self, k, nb):
+        """Offset (D ints) of flat index k in the nb^D box of one env (last axis fastest)."""
+        A = ti.Vector.zero(ti.i32, self.D)
+        r = k
+        for dd in ti.static(range(self.D)):
+            d = ti.static(self.D - 1 - dd)
+            A[d] = r % nb
+            r = r // nb
+        return A
+
+    @ti.func
+    def ball_node(self, e, A, nb, q):
+        """Stage 6 at offset A of the nb^D box of nodes around env e's ball."""
         c = ti.cast(ti.floor(self.ball_x[e] * self.inv_dx), ti.i32) + GHOST - nb // 2
-        i, j = c[0] + a, c[1] + b
-        if 0 <= i < self.NX and 0 <= j < self.NY:
-            self.ball_apply(e, i, j, q)
+        I = c + A
+        inside = True
+        for d in ti.static(range(self.D)):
+            if not (0 <= I[d] < self.N[d]):
+                inside = False
+        if inside:
+            self.ball_apply(e, I, q)
 
     @ti.kernel
     def substep_kernel(self):
