@@ -146,7 +146,7 @@ class Solver(Stages, Readers, Snapshots):
         validate_param(self.cfg, "jelly_youngs_modulus", new["jelly_youngs_modulus"], new)
         if seed is not None:
             self.reseed_turbulence(e, seed)
-            self.ou[e] = (0.0, 0.0)  # a restarted stream starts from a calm outlet
+            self.ou[e] = [0.0] * self.D  # a restarted stream starts from a calm outlet
         self._params[e] = new
         self._encode(e)
         self._dirty = True
