@@ -49,9 +49,11 @@ taichi_rc=$?
 step cuda_tests 90 "$PYTHON" -m pytest -m gpu -q -p no:cacheprovider
 if [ "$taichi_rc" = 0 ]; then
   step bench_solver 70 "$PYTHON" experiments/bench_solver.py --arch cuda --quick
+  step bench_solver_3d 90 "$PYTHON" experiments/bench_solver.py --arch cuda --quick --dim 3 \
+    --envs 1 8
   step bench_env 70 "$PYTHON" experiments/bench_env.py --arch cuda --quick
 else
-  echo "| bench_solver, bench_env | skipped | 0 | Taichi has no CUDA backend here |" >> "$SUMMARY"
+  echo "| bench_solver, bench_solver_3d, bench_env | skipped | 0 | Taichi has no CUDA backend here |" >> "$SUMMARY"
 fi
 step bench_sac 90 "$PYTHON" experiments/bench_sac.py --device cuda --quick
 step train_gpu_preset 120 "$PYTHON" -c "from pearl_fluid.cli import train_main; train_main()" \
