@@ -40,23 +40,23 @@ step() {  # step NAME LIMIT_S COMMAND...
 
 # Taichi falls back to the CPU when it finds no CUDA: the solver benchmarks would then time the
 # CPU under a CUDA label, so they run only once this step has seen the CUDA backend itself.
-step taichi_cuda 40 "$PYTHON" -c "
+step taichi_cuda 30 "$PYTHON" -c "
 from pearl_fluid.sim.runtime import init_taichi, taichi_arch
 init_taichi('cuda')
 print('taichi arch', taichi_arch())
 raise SystemExit(0 if taichi_arch() == 'cuda' else 1)"
 taichi_rc=$?
-step cuda_tests 90 "$PYTHON" -m pytest -m gpu -q -p no:cacheprovider
+step cuda_tests 80 "$PYTHON" -m pytest -m gpu -q -p no:cacheprovider
 if [ "$taichi_rc" = 0 ]; then
   step bench_solver 70 "$PYTHON" experiments/bench_solver.py --arch cuda --quick
-  step bench_solver_3d 90 "$PYTHON" experiments/bench_solver.py --arch cuda --quick --dim 3 \
+  step bench_solver_3d 60 "$PYTHON" experiments/bench_solver.py --arch cuda --quick --dim 3 \
     --envs 1 8
   step bench_env 70 "$PYTHON" experiments/bench_env.py --arch cuda --quick
 else
   echo "| bench_solver, bench_solver_3d, bench_env | skipped | 0 | Taichi has no CUDA backend here |" >> "$SUMMARY"
 fi
-step bench_sac 90 "$PYTHON" experiments/bench_sac.py --device cuda --quick
-step train_gpu_preset 120 "$PYTHON" -c "from pearl_fluid.cli import train_main; train_main()" \
+step bench_sac 70 "$PYTHON" experiments/bench_sac.py --device cuda --quick
+step train_gpu_preset 100 "$PYTHON" -c "from pearl_fluid.cli import train_main; train_main()" \
   experiment=ball_lift_gpu \
   train.num_iterations=3 train.eval_every=3 train.checkpoint_every=3 logger.mode=disabled \
   logger.video=false logger.progress=false "run_dir=$OUT_DIR/train_gpu_preset"
