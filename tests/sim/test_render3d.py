@@ -1,6 +1,9 @@
-"""The NumPy 3D renderer: frame shape, z-buffer, ball and tube placement, the box, bad input."""
+"""The NumPy 3D renderer: frame shape, z-buffer, ball and tube placement, the box, bad input,
+and recorded frame digests."""
 
 from __future__ import annotations
+
+import hashlib
 
 import numpy as np
 import pytest
@@ -235,3 +238,47 @@ def test_bad_input_raises_naming_the_argument(kwargs, match) -> None:
     args = {"domain": DOMAIN, "particles": None, **SMALL, **kwargs}
     with pytest.raises(ValueError, match=match):
         render_scene_3d(**args)
+
+
+# SHA-256 of three frames recorded with commit c9fdd29 (the renderer in one module), NumPy 2.4.6
+# with OpenBLAS 0.3.31 on x86-64. A change of any byte fails here; if it is meant, record the
+# digests again and say why in the changelog. The particles' normals are smoothed by float32
+# matrix products, so another BLAS build may round a few pixels differently.
+RECORDED_FRAMES = {
+    "perspective_water": "68fee750b9e946d88ad8e5d67a49ed1d1d6ea49865695d99a8b23aee382a809f",
+    "top_speed": "a9c49df0667f6042067e2064e907809964cbb60acc86251c0fe5d1b7515cc762",
+    "near_eye": "4321b38cfc6318e2b7e32320b607401e69bdde1a4280024e7fc68d9efcb59e85",
+}
+FRAME_CASES = {
+    "perspective_water": {},
+    "top_speed": {"camera": "top", "style": "speed", "speed_scale": 3.0},
+    "near_eye": {"camera": Camera(azimuth=-50.0, elevation=35.0, fov=50.0, distance=1.6)},
+}
+
+
+@pytest.mark.parametrize("case", sorted(FRAME_CASES))
+def test_frame_matches_its_recorded_digest(case) -> None:
+    """A fixed scene with every layer (water and jelly blocks, a turned ball, a tilted tube,
+    the target, walls and open sides, the HUD) in a non-cubic box, byte for byte."""
+    spacing = 1.0 / 40
+    water = block((0.05, 0.0, 0.05), (0.55, 0.2, 0.55), spacing)["x"]
+    jelly = block((0.6, 0.05, 0.2), (0.8, 0.25, 0.4), spacing)["x"]
+    x = np.concatenate([water, jelly])
+    v = np.zeros_like(x)
+    v[:, 0] = 3.0 * x[:, 1] / 0.25
+    v[:, 1] = np.sin(7.0 * x[:, 0])
+    img = render_scene_3d(
+        (1.0, 0.8, 0.6),
+        particles(x, v, np.r_[np.zeros(len(water), int), np.ones(len(jelly), int)]),
+        ball={"pos": (0.45, 0.45, 0.3), "radius": 0.07, "orientation": (0.9, 0.1, 0.3, 0.2)},
+        tube={"base": (0.88, 0.0, 0.5), "axis": (-0.2, 1.0, -0.1), "length": 0.3,
+              "radius": 0.03},
+        target_height=0.55,
+        hud=["T 0.50S"],
+        walls=("left", "right", "bottom", "back"),
+        particle_spacing=spacing,
+        **SMALL,
+        **FRAME_CASES[case],
+    )  # fmt: skip
+    assert img.shape == (120, 160, 3)
+    assert hashlib.sha256(img.tobytes()).hexdigest() == RECORDED_FRAMES[case]
