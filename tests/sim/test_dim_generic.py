@@ -11,10 +11,14 @@ the changelog.
 """
 
 import json
+import platform
 import subprocess
 import sys
 import textwrap
+from importlib.metadata import version
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -86,6 +90,10 @@ SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.skipif(
+    (version("taichi"), platform.machine()) != ("1.7.4", "x86_64"),
+    reason="the digests are recorded for Taichi 1.7.4 on x86-64 (its LLVM code generation)",
+)
 def test_2d_results_are_bit_identical_to_the_2d_only_solver():
     out = subprocess.run(
         [sys.executable, "-c", SCRIPT], cwd=ROOT, capture_output=True, text=True, timeout=600

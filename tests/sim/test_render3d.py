@@ -4,6 +4,7 @@ and recorded frame digests."""
 from __future__ import annotations
 
 import hashlib
+import platform
 
 import numpy as np
 import pytest
@@ -256,6 +257,13 @@ FRAME_CASES = {
 }
 
 
+RECORDED_STACK = ("2.4.6", "x86_64")  # NumPy version and machine the digests hold for
+
+
+@pytest.mark.skipif(
+    (np.__version__, platform.machine()) != RECORDED_STACK,
+    reason="frame digests are recorded for NumPy 2.4.6 on x86-64 (float32 BLAS rounding)",
+)
 @pytest.mark.parametrize("case", sorted(FRAME_CASES))
 def test_frame_matches_its_recorded_digest(case) -> None:
     """A fixed scene with every layer (water and jelly blocks, a turned ball, a tilted tube,
