@@ -138,6 +138,9 @@ class BallLift(gym.Env):
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 25}
     episode_metrics = EPISODE_METRICS
+    #: The settings class and the batched simulation behind the env (``BallLift3D`` swaps both).
+    config_class: ClassVar[type[BallLiftConfig]] = BallLiftConfig
+    sim_class: ClassVar[type[BallLiftSim]] = BallLiftSim
 
     def __init__(
         self,
@@ -152,13 +155,13 @@ class BallLift(gym.Env):
             raise TypeError(f"planning_envs must be an int, got {planning_envs!r}")
         if not 0 <= planning_envs <= 256:
             raise ValueError(f"planning_envs={planning_envs} out of range; allowed [0, 256]")
-        self.config = make_config(config)
+        self.config = make_config(config, self.config_class)
         self.render_mode = render_mode
-        self.sim = BallLiftSim([task] * (1 + planning_envs), self.config)
+        self.sim = self.sim_class([task] * (1 + planning_envs), self.config)
         self.planning_envs = planning_envs
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.sim.step_duration)}
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self.observation_space = make_observation_space(self.config)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.sim.n_act,), dtype=np.float32)
+        self.observation_space = make_observation_space(self.config, len(self.sim.state_names))
         self.max_episode_steps = self.config.max_episode_steps
         self.clipped_action_count = 0  # out-of-range action entries clipped so far
         self._done = True
@@ -193,7 +196,7 @@ class BallLift(gym.Env):
         """Advance one control period with ``action`` (module docstring)."""
         if self._done:
             raise RuntimeError("BallLift: episode is over (or not started), call reset() first")
-        a, n_clipped = validate_action(action, 2)
+        a, n_clipped = validate_action(action, self.sim.n_act)
         self.clipped_action_count += n_clipped
         self.sim.run(a[None, :], [0])
         obs = self.sim.observe()

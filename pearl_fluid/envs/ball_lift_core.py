@@ -9,6 +9,12 @@ The two envs' observation space, ``info`` dict, per-env observation and HUD text
 (``make_observation_space``, ``step_info``, ``single_obs``, ``hud_lines``).
 Because both envs run exactly this code, env i of a batch sees the same episode as a single
 env with the same task and seed (up to the solver's batched-vs-single guarantee).
+
+The class is the 2D env's; what depends on the dimension is in four methods
+(``_place_bodies``, ``_state_vector``, ``sample_field``, ``frame``) and the class attributes
+``default_task`` and ``state_names``, which ``ball_lift_3d_core.BallLift3DSim`` overrides. The
+rest (tasks, stepping, rewards, termination, shaping, snapshots) is one code path, sized by the
+solver's dimension (``n_act`` action entries: 2 in 2D, 4 in 3D).
 """
 
 from __future__ import annotations
@@ -58,9 +64,16 @@ class BallLiftSim:
 
     Attributes:
         solver: the ``pearl_fluid.sim.Solver`` (n_envs = E).
+        dim: space dimensions of the solver (2 here, 3 in ``BallLift3DSim``).
+        n_act: action entries per env (tube accelerations): 2 in 2D, 4 in 3D.
         timing: cumulative wall seconds ``{"solver": ..., "observe": ...}`` (``Solver.run``
             calls, and reading + computing observations and rewards).
     """
+
+    #: Values of the task parameters a task leaves out.
+    default_task: Mapping[str, Any] = DEFAULT_TASK
+    #: Meaning of each entry of the ``state`` observation.
+    state_names: tuple[str, ...] = STATE_NAMES
 
     def __init__(self, tasks: Sequence[Mapping[str, Any] | None], config: BallLiftConfig) -> None:
         from pearl_fluid.sim import Solver, SolverConfig
@@ -69,9 +82,9 @@ class BallLiftSim:
             raise ValueError("BallLiftSim needs at least one task")
         self.config = config
         self.num_envs = len(tasks)
-        self.tasks = [complete_task(t) for t in tasks]
+        self.tasks = [complete_task(t, self.default_task) for t in tasks]
         solver_cfg = SolverConfig(
-            **dict(config.solver),
+            **config.solver_kwargs(),
             n_envs=self.num_envs,
             ball_in_box=config.ball_walls,
             time_step=config.time_step,
@@ -79,13 +92,16 @@ class BallLiftSim:
         self.solver = Solver(solver_cfg)
         self.solver_config = solver_cfg
         self.domain = tuple(float(d) for d in solver_cfg.domain)
+        self.dim = int(solver_cfg.dim)
+        self.n_act = 2 * (self.dim - 1)
         defaults = solver_cfg.default_params()
         # Fixed normalisation scales of the tube entries (from the solver defaults, identical
         # for every task, so the observation never leaks a task parameter through its scale).
         self.tube_speed_scale = float(defaults["tube_max_speed"])
         self.tube_omega_scale = float(defaults["tube_max_omega"])
         self.tube_angle_scale = float(defaults["tube_angle_limit"])
-        self.accel_limits = np.zeros((self.num_envs, 2))  # (m/s^2, rad/s^2) per env
+        # Per env: (m/s^2, rad/s^2) in 2D; (m/s^2, m/s^2, rad/s^2, rad/s^2) in 3D.
+        self.accel_limits = np.zeros((self.num_envs, self.n_act))
         self.n_c = np.zeros(self.num_envs)
         self.n_v = np.zeros(self.num_envs)
         # The seed's constants (both tolerances at the seed's choice), for reporting only.
@@ -117,7 +133,7 @@ class BallLiftSim:
     # ---- tasks and resets -----------------------------------------------------------------
     def apply_task(self, e: int, task: Mapping[str, Any] | None) -> None:
         """Set env ``e``'s physical parameters (runtime fields; no recompilation)."""
-        t = complete_task(task)
+        t = complete_task(task, self.default_task)
         H = self.domain[1]
         r = t["ball_radius"]
         if not r < 0.25 * min(self.domain):
@@ -129,9 +145,14 @@ class BallLiftSim:
                 f"H - ball_radius) = ({lo:.3g}, {H - r:.3g}) m"
             )
         half_w = 0.5 * t["outlet_width"] + float(self.solver_config.tube_wall)  # m
+        # The tube may travel the whole floor, so it can reach a ball resting at a side
+        # wall (the solver's default stops it 15 % short of each side).
+        limits = {"tube_x_limits": (half_w, self.domain[0] - half_w)}
+        if self.dim == 3:
+            limits["tube_z_limits"] = (half_w, self.domain[2] - half_w)
         self.solver.set_params(
             e,
-            gravity=(0.0, -t["gravity"]),
+            gravity=(0.0, -t["gravity"], 0.0)[: self.dim],
             sound_speed=t["sound_speed"],
             viscosity=t["viscosity"],
             emit_material=t["material"],
@@ -139,13 +160,13 @@ class BallLiftSim:
             outlet_width=t["outlet_width"],
             turbulence_amplitude=t["turbulence_amplitude"],
             turbulence_time_scale=t["turbulence_time_scale"],
-            # The tube may travel the whole floor, so it can reach a ball resting at a side
-            # wall (the solver's default stops it 15 % short of each side).
-            tube_x_limits=(half_w, self.domain[0] - half_w),
+            **limits,
             ball_floor=self.ball_floor,
         )
         params = self.solver.get_params(e)
-        self.accel_limits[e] = (params["tube_max_accel"], params["tube_max_alpha"])
+        # One linear limit per horizontal axis, then one angular limit per tilt.
+        limit = (params["tube_max_accel"], params["tube_max_alpha"])
+        self.accel_limits[e] = np.repeat(limit, self.dim - 1)
         self.tasks[e] = t
         self._last_read = None
         self.n_c[e], self.n_v[e] = reward_constants(
@@ -161,19 +182,24 @@ class BallLiftSim:
 
     def reset_scene(self, e: int, rng: np.random.Generator) -> None:
         """Clear env ``e`` and place the tube (floor) and the ball (near the top) from ``rng``."""
+        self.solver.reset_env(e)
+        self._last_read = None
+        self.seed_turbulence(e, int(rng.integers(0, 2**31 - 1)))
+        self._place_bodies(e, rng)
+        self.steps[e] = 0
+
+    def _place_bodies(self, e: int, rng: np.random.Generator) -> None:
+        """The tube upright at the floor's centre and the ball above it near the top, each
+        spread uniformly (``tube_start_spread``, ``ball_start_spread``) by ``rng``."""
         cfg, t = self.config, self.tasks[e]
         W, H = self.domain
         s = self.solver
-        s.reset_env(e)
-        self._last_read = None
-        self.seed_turbulence(e, int(rng.integers(0, 2**31 - 1)))
         tube_x = W / 2 + rng.uniform(-cfg.tube_start_spread, cfg.tube_start_spread)
         s.add_tube(tube_x, 0.0, env=e)
         r = t["ball_radius"]
         ball_x = tube_x + rng.uniform(-cfg.ball_start_spread, cfg.ball_start_spread)
         ball_y = max(H - r - cfg.ball_start_gap, t["target_height"])
         s.add_ball((ball_x, ball_y), r, t["ball_density"], env=e)
-        self.steps[e] = 0
 
     # ---- snapshots (planners branch the real env into clones of this batch) -----------
     def copy_env(self, src: int, dst: int) -> None:
@@ -228,7 +254,7 @@ class BallLiftSim:
         s = self.solver
         for e in envs:
             s.set_ball_fixed(e, True)
-        s.set_tube_control(np.zeros((self.num_envs, 2)))
+        s.set_tube_control(np.zeros((self.num_envs, self.n_act)))
         t0 = time.perf_counter()
         s.run(self.warmup_duration, envs=list(envs))
         self.timing["solver"] += time.perf_counter() - t0
@@ -237,11 +263,11 @@ class BallLiftSim:
 
     # ---- stepping ---------------------------------------------------------------------------
     def run(self, actions: np.ndarray, envs: Sequence[int]) -> None:
-        """Apply clipped actions (E, 2) in [-1, 1] to ``envs`` for one control period; the
+        """Apply clipped actions (E, n_act) in [-1, 1] to ``envs`` for one control period; the
         other envs keep their commands (a planner's clones never touch the real env)."""
         idx = list(envs)
         accel = self.solver.tube_control()
-        a = np.broadcast_to(np.asarray(actions, dtype=np.float64), (self.num_envs, 2))
+        a = np.broadcast_to(np.asarray(actions, dtype=np.float64), (self.num_envs, self.n_act))
         accel[idx] = a[idx] * self.accel_limits[idx]
         self.solver.set_tube_control(accel)
         t0 = time.perf_counter()
@@ -257,7 +283,8 @@ class BallLiftSim:
                 that need only rewards skip it.
 
         Returns:
-            dict with ``state`` (E, 11) float32, ``field`` (E, 3, H, W) float32 or None,
+            dict with ``state`` (E, S) float32 (S = ``len(state_names)``, 11 in 2D),
+            ``field`` (E, 3, H, W) float32 (3D: (E, 4, Z, H, W)) or None,
             ``height`` (E,), ``reward`` (E,), ``reward_height`` (E,), ``reward_velocity`` (E,),
             ``potential`` (E,) (the shaping potential Phi; ``reward`` is without shaping and
             ``reward_shaping`` (E,) zero until ``add_shaping``),
@@ -273,33 +300,18 @@ class BallLiftSim:
         read = s.read_envs()
         balls, tubes = read["balls"], read["tubes"]
         nonfinite = read["flags"] != 0
-        W, H = self.domain
+        H = self.domain[1]
         pos = np.asarray(balls["pos"], dtype=np.float64)
         vel = np.asarray(balls["vel"], dtype=np.float64)
         omega = np.asarray(balls["omega"], dtype=np.float64)
-        tube_x = np.asarray(tubes["x"], dtype=np.float64)
-        outlet = np.asarray(tubes["outlet"], dtype=np.float64)
+        spin = omega.reshape(self.num_envs, -1)  # (E, 1) in 2D, (E, 3) in 3D
         bad = nonfinite | ~np.isfinite(pos).all(1) | ~np.isfinite(vel).all(1)
-        bad |= ~np.isfinite(omega)
+        bad |= ~np.isfinite(spin).all(1)
         nonfinite |= bad
-        state = np.stack(
-            [
-                (pos[:, 0] - W / 2) / (W / 2),
-                (pos[:, 1] - self.target) / H,
-                vel[:, 0] / cfg.velocity_scale,
-                vel[:, 1] / cfg.velocity_scale,
-                omega / cfg.omega_scale,
-                (tube_x - W / 2) / (W / 2),
-                np.asarray(tubes["vx"], dtype=np.float64) / self.tube_speed_scale,
-                np.asarray(tubes["angle"], dtype=np.float64) / self.tube_angle_scale,
-                np.asarray(tubes["omega"], dtype=np.float64) / self.tube_omega_scale,
-                self.target / H,
-                (pos[:, 0] - outlet[:, 0]) / (W / 2),
-            ],
-            axis=1,
-        )
+        state = self._state_vector(pos, vel, omega, tubes)
         state = np.clip(np.nan_to_num(state, nan=0.0), -STATE_BOUND, STATE_BOUND)
-        speed_sq = (vel**2).sum(1) + (omega * self.radius) ** 2
+        # |v|^2 with the rim speed: vx^2 + vy^2 (+ vz^2) + |omega|^2 r^2.
+        speed_sq = (vel**2).sum(1) + ((spin * self.radius[:, None]) ** 2).sum(1)
         r_h, r_v = reward_terms(
             pos[:, 1],
             self.target,
@@ -347,6 +359,32 @@ class BallLiftSim:
             "particles": read["particles"],
             "dropped": read["dropped"],
         }
+
+    def _state_vector(
+        self, pos: np.ndarray, vel: np.ndarray, omega: np.ndarray, tubes: Mapping[str, Any]
+    ) -> np.ndarray:
+        """The ``state`` entries (E, 11) float64 before clipping (``STATE_NAMES``), from the
+        balls' pos, vel (E, 2) and omega (E,) and the solver's ``tubes()`` dict."""
+        cfg = self.config
+        W, H = self.domain
+        tube_x = np.asarray(tubes["x"], dtype=np.float64)
+        outlet = np.asarray(tubes["outlet"], dtype=np.float64)
+        return np.stack(
+            [
+                (pos[:, 0] - W / 2) / (W / 2),
+                (pos[:, 1] - self.target) / H,
+                vel[:, 0] / cfg.velocity_scale,
+                vel[:, 1] / cfg.velocity_scale,
+                omega / cfg.omega_scale,
+                (tube_x - W / 2) / (W / 2),
+                np.asarray(tubes["vx"], dtype=np.float64) / self.tube_speed_scale,
+                np.asarray(tubes["angle"], dtype=np.float64) / self.tube_angle_scale,
+                np.asarray(tubes["omega"], dtype=np.float64) / self.tube_omega_scale,
+                self.target / H,
+                (pos[:, 0] - outlet[:, 0]) / (W / 2),
+            ],
+            axis=1,
+        )
 
     def start_shaping(self, obs: Mapping[str, Any], envs: Sequence[int]) -> None:
         """Record the potential of the first observation of the episodes of ``envs``."""
@@ -415,13 +453,19 @@ class BallLiftSim:
 
 
 # ---- what the single and the vector env share ------------------------------------------
-def make_observation_space(config: BallLiftConfig) -> spaces.Dict:
-    """The single-env observation space for ``config`` (see the module docstring)."""
+def make_observation_space(config: BallLiftConfig, state_dim: int = STATE_DIM) -> spaces.Dict:
+    """The single-env observation space for ``config`` (see the module docstring).
+
+    Args:
+        config: the env settings; the field has one velocity channel per dimension and a mass
+            channel over ``field_resolution``: (3, H, W) in 2D, (4, Z, H, W) in 3D.
+        state_dim: length of the ``state`` vector (``len(sim.state_names)``).
+    """
     entries: dict[str, spaces.Space] = {}
     if config.observe_field:
-        H, W = config.field_resolution
-        entries["field"] = spaces.Box(-1.0, 1.0, (3, H, W), dtype=np.float32)
-    entries["state"] = spaces.Box(-STATE_BOUND, STATE_BOUND, (STATE_DIM,), dtype=np.float32)
+        res = tuple(config.field_resolution)
+        entries["field"] = spaces.Box(-1.0, 1.0, (len(res) + 1, *res), dtype=np.float32)
+    entries["state"] = spaces.Box(-STATE_BOUND, STATE_BOUND, (state_dim,), dtype=np.float32)
     return spaces.Dict(entries)
 
 

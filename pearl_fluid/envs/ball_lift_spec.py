@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -129,6 +129,21 @@ class BallLiftConfig:
     time_step: str = "adaptive"
     solver: dict[str, Any] = field(default_factory=dict)
 
+    #: Space dimensions of the env (``field_resolution`` has one size per dimension).
+    dim: ClassVar[int] = 2
+    #: ``SolverConfig`` fields the env's solver takes unless ``solver`` overrides them (2D:
+    #: none, the solver's own defaults are BallLift's; the 3D config sets its box here).
+    solver_defaults: ClassVar[Mapping[str, Any]] = {}
+
+    def solver_kwargs(self) -> dict[str, Any]:
+        """The ``SolverConfig`` fields of this env: ``solver_defaults`` updated by ``solver``
+        (fresh copies; ``n_envs``, ``ball_in_box`` and ``time_step`` are the env's own)."""
+        out = {
+            k: (dict(v) if isinstance(v, Mapping) else v) for k, v in self.solver_defaults.items()
+        }
+        out.update(self.solver)
+        return out
+
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad field and its allowed range."""
         for name in ("control_period", "velocity_scale", "omega_scale"):
@@ -161,8 +176,9 @@ class BallLiftConfig:
         if isinstance(h, bool) or not isinstance(h, int) or h < 1:
             raise ValueError(f"max_episode_steps must be an int >= 1, got {h!r}")
         res = tuple(self.field_resolution)
-        if len(res) != 2 or not all(isinstance(r, int) and 4 <= r <= 512 for r in res):
-            raise ValueError(f"field_resolution must be two ints in [4, 512], got {res!r}")
+        if len(res) != self.dim or not all(isinstance(r, int) and 4 <= r <= 512 for r in res):
+            count = {2: "two", 3: "three"}[self.dim]
+            raise ValueError(f"field_resolution must be {count} ints in [4, 512], got {res!r}")
         if not isinstance(self.ball_walls, bool):
             raise TypeError(f"ball_walls must be a bool, got {self.ball_walls!r}")
         if "ball_in_box" in self.solver:
@@ -187,45 +203,52 @@ class BallLiftConfig:
         return asdict(self)
 
 
-def make_config(config: BallLiftConfig | Mapping[str, Any] | None) -> BallLiftConfig:
-    """A validated ``BallLiftConfig`` from a config, a mapping of its fields, or None."""
+def make_config(
+    config: BallLiftConfig | Mapping[str, Any] | None, cls: type[BallLiftConfig] = BallLiftConfig
+) -> BallLiftConfig:
+    """A validated ``cls`` (``BallLiftConfig`` or a subclass) from a config of that class, a
+    mapping of its fields, or None (the defaults)."""
     if config is None:
-        cfg = BallLiftConfig()
-    elif isinstance(config, BallLiftConfig):
+        cfg = cls()
+    elif isinstance(config, cls) and config.dim == cls.dim:
         cfg = config
     elif isinstance(config, Mapping):
-        known = set(BallLiftConfig.__dataclass_fields__)
+        known = set(cls.__dataclass_fields__)
         bad = sorted(set(config) - known)
         if bad:
-            raise ValueError(f"unknown BallLiftConfig fields {bad}; allowed {sorted(known)}")
-        cfg = BallLiftConfig(**dict(config))
+            raise ValueError(f"unknown {cls.__name__} fields {bad}; allowed {sorted(known)}")
+        cfg = cls(**dict(config))
         cfg.field_resolution = tuple(cfg.field_resolution)
         cfg.solver = dict(cfg.solver)
     else:
-        raise TypeError(f"config must be a BallLiftConfig or a mapping, got {config!r}")
+        raise TypeError(f"config must be a {cls.__name__} or a mapping, got {config!r}")
     cfg.validate()
     return cfg
 
 
-def complete_task(task: Mapping[str, Any] | None) -> dict[str, Any]:
+def complete_task(
+    task: Mapping[str, Any] | None, defaults: Mapping[str, Any] = DEFAULT_TASK
+) -> dict[str, Any]:
     """The task's physical parameters with defaults filled in; unknown keys raise.
 
     Args:
         task: mapping of ``DEFAULT_TASK`` keys (a ``TaskParams`` of ``ball_lift`` works), or
             None for the defaults.
+        defaults: the values of missing keys (the same keys as ``DEFAULT_TASK``; the 3D env
+            passes its own).
 
     Raises:
         ValueError: unknown key, or a value out of its basic range (solver limits are checked
             by the solver itself, naming the parameter).
     """
     if task is None:
-        return dict(DEFAULT_TASK)
+        return dict(defaults)
     if not isinstance(task, Mapping):
         raise TypeError(f"a BallLift task must be a mapping, got {task!r}")
     bad = sorted(set(task) - set(TASK_KEYS))
     if bad:
         raise ValueError(f"unknown BallLift task parameters {bad}; allowed {list(TASK_KEYS)}")
-    out = {**DEFAULT_TASK, **dict(task)}
+    out = {**defaults, **dict(task)}
     for key in TASK_KEYS:
         if key == "material":
             if out[key] not in ("water", "jelly"):

@@ -9,7 +9,7 @@ batched-vs-single guarantee. ``set_task(i, task)`` changes runtime fields only (
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -38,6 +38,9 @@ class BallLiftVectorEnv(BatchedEnv):
     """
 
     episode_metrics = EPISODE_METRICS
+    #: The settings class and the batched simulation behind the env (the 3D env swaps both).
+    config_class: ClassVar[type[BallLiftConfig]] = BallLiftConfig
+    sim_class: ClassVar[type[BallLiftSim]] = BallLiftSim
 
     def __init__(
         self,
@@ -46,11 +49,13 @@ class BallLiftVectorEnv(BatchedEnv):
     ) -> None:
         if isinstance(tasks, Mapping) or not isinstance(tasks, Sequence) or len(tasks) == 0:
             raise ValueError(f"tasks must be a non-empty sequence of task mappings, got {tasks!r}")
-        self.config = make_config(config)
-        self.sim = BallLiftSim(list(tasks), self.config)
+        self.config = make_config(config, self.config_class)
+        self.sim = self.sim_class(list(tasks), self.config)
         self.num_envs = self.sim.num_envs
-        self.single_observation_space = make_observation_space(self.config)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.single_observation_space = make_observation_space(
+            self.config, len(self.sim.state_names)
+        )
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.sim.n_act,), dtype=np.float32)
         self.max_episode_steps = self.config.max_episode_steps
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._needs_reset = np.ones(self.num_envs, dtype=bool)
@@ -92,7 +97,7 @@ class BallLiftVectorEnv(BatchedEnv):
         return single_obs(obs, i), step_info(obs, i, self.sim, 0)
 
     def step(self, actions: np.ndarray):
-        """Step all envs with ``actions`` (E, 2) in one solver launch.
+        """Step all envs with ``actions`` (E, A) in one solver launch (A = 2; 4 in 3D).
 
         Returns:
             (obs dict of (E, ...) arrays, rewards (E,), terminated (E,), truncated (E,),
@@ -102,7 +107,7 @@ class BallLiftVectorEnv(BatchedEnv):
             ValueError: wrong shape or non-finite actions (before anything moves).
             RuntimeError: an env whose episode ended was not reset.
         """
-        clipped, counts = validate_batch_actions(actions, self.num_envs, 2)
+        clipped, counts = validate_batch_actions(actions, self.num_envs, self.sim.n_act)
         if self._needs_reset.any():
             i = int(np.flatnonzero(self._needs_reset)[0])
             raise RuntimeError(f"env {i} must be reset (reset() or reset_env({i})) before step")

@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -135,6 +135,8 @@ class BallLiftFamily(TaskFamily):
 
     name = "ball_lift"
     requires_sim = True  # every env steps the MLS-MPM solver
+    #: The env settings class (``ball_lift_3d`` swaps it for its 3D one).
+    config_class: ClassVar[type[BallLiftConfig]] = BallLiftConfig
 
     def __init__(
         self,
@@ -186,14 +188,15 @@ class BallLiftFamily(TaskFamily):
                 "observe_field": observe_field,
                 "solver": dict(solver or {}),
                 **env,
-            }
+            },
+            self.config_class,
         )
         self.max_episode_steps = self.config.max_episode_steps
         self.oracle_dim = len(NUMERIC_KEYS) + 1
         from pearl_fluid.sim.config import SolverConfig
 
         # The outlet of an upright tube: the tube stands on the floor (y = 0).
-        solver_cfg = SolverConfig(**dict(self.config.solver))
+        solver_cfg = SolverConfig(**self.config.solver_kwargs())
         self.outlet_height = float(solver_cfg.tube_length)
         self.domain = tuple(float(d) for d in solver_cfg.domain)
 
@@ -223,11 +226,19 @@ class BallLiftFamily(TaskFamily):
         r, c = float(task["ball_radius"]), float(task["target_height"])
         if not r < c < self.domain[1] - r:
             return False
-        return jet_force_estimate(task, self.outlet_height, self.eta) >= ball_weight(task)
+        return self.jet_force(task) >= self.ball_weight(task)
 
     def feasibility_margin(self, task: Mapping[str, Any]) -> float:
         """Estimated jet force / ball weight at the target (>= 1 for a feasible task)."""
-        return jet_force_estimate(task, self.outlet_height, self.eta) / ball_weight(task)
+        return self.jet_force(task) / self.ball_weight(task)
+
+    def jet_force(self, task: Mapping[str, Any]) -> float:
+        """Conservative jet force on the ball held at the target (``jet_force_estimate``)."""
+        return jet_force_estimate(task, self.outlet_height, self.eta)
+
+    def ball_weight(self, task: Mapping[str, Any]) -> float:
+        """The ball's weight, in the unit of ``jet_force`` (``ball_weight``)."""
+        return ball_weight(task)
 
     # ---- sampling ---------------------------------------------------------------------------
     def _draw(self, split: str, rng: np.random.Generator) -> dict[str, Any]:
@@ -266,7 +277,7 @@ class BallLiftFamily(TaskFamily):
                     break
             else:
                 raise ValueError(
-                    f"ball_lift ranges admit (almost) no feasible {split} task: widen jet_speed"
+                    f"{self.name} ranges admit (almost) no feasible {split} task: widen jet_speed"
                     " / outlet_width, or lower ball_density / target_height"
                 )
             out.append(task)
