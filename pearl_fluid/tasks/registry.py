@@ -154,3 +154,8 @@ def make_task_family(name_or_cfg: str | Mapping[str, Any] | TaskFamily) -> TaskF
             "(or give '_target_' with an import path)"
         )
     return _build(_REGISTRY[name], kwargs, repr(name))
+
+
+# The 3D fluid family, by import path (nothing is imported until it is made); the package's
+# other built-in families are registered in ``pearl_fluid/tasks/__init__.py``.
+register_task_family("ball_lift_3d", "pearl_fluid.tasks.ball_lift_3d:BallLift3DFamily")
