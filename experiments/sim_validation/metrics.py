@@ -1,9 +1,11 @@
 """Measurements of the validation scenes, plain NumPy (no solver, no Taichi).
 
 Front tracking of a collapsing column, EOS pressure and layer profiles, free-surface level,
-submerged fraction of a disc, jet apex, the time-shift fit of a front to a reference and the
-momentum balance of a control volume. Each is tested on synthetic particle sets with known
-answers (tests/sim/test_validation_metrics.py).
+submerged fraction of a disc or sphere, jet apex, the time-shift fit of a front to a reference,
+the momentum balance of a control volume, the fluxes of a jet through vertical planes and the
+angular momentum of APIC particles. Most work in 2D and 3D alike (the docstrings say how).
+Each is tested on synthetic particle sets with known answers (tests/sim/test_validation_metrics.py
+in 2D, tests/sim/test_validation_3d.py in 3D).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ def surge_front(
     layer: float = 0.5,
     window: float = 0.25,
     min_thickness: float = 0.05,
+    spacing: float | None = None,
 ) -> float:
     """Surge-front position z/a of a collapsing column: a resolution-independent definition.
 
@@ -38,13 +41,17 @@ def surge_front(
     Args:
         x: (N,) particle x positions, m.
         y: (N,) particle y positions, m.
-        particle_area: rest area of one particle, m^2 (mass / density per unit depth).
+        particle_area: rest area of one particle, m^2 (mass / density per unit depth); for a
+            3D slab spanning z, its rest volume over the span (the area it stands for in the
+            x-y plane, averaged over z).
         a: column width, m.
         wall_x: x of the back wall (where the column stood), m.
         floor_y: y of the floor, m.
         layer: height of the bottom layer that counts, in units of a.
         window: width of the sliding window, in units of a.
         min_thickness: water thickness that marks the front, in units of a.
+        spacing: particle spacing, m; None = sqrt(particle_area), the 2D lattice's (a 3D
+            slab's particle_area is not the square of its spacing).
 
     Returns:
         z / a, the front distance from the back wall over a (0 when no water is on the floor).
@@ -60,7 +67,7 @@ def surge_front(
     # Window [R - width, R) whose right edge R is the far side of particle i's square: particle
     # centres then sit half a spacing away from both window edges, so a lattice is counted
     # exactly (no one-column-in-or-out bias of (spacing / width) on a thin wedge).
-    right = xs + 0.5 * math.sqrt(particle_area)
+    right = xs + 0.5 * (math.sqrt(particle_area) if spacing is None else spacing)
     first = np.searchsorted(xs, right - width, side="left")
     thickness = (np.arange(xs.size) - first + 1) * particle_area / width
     thick = np.nonzero(thickness >= min_thickness * a)[0]
@@ -111,38 +118,55 @@ def binned_profile(
 
 
 def water_level(
-    x: np.ndarray, j: np.ndarray, particle_area: float, x_lo: float, x_hi: float, floor_y: float
+    x: np.ndarray,
+    j: np.ndarray,
+    particle_area: float | np.ndarray,
+    x_lo: float | tuple[float, ...],
+    x_hi: float | tuple[float, ...],
+    floor_y: float,
 ) -> float:
     """Free-surface height of a still pool from the water area in a vertical strip.
 
     The level is the floor plus the current water area in the strip (rest area times J per
     particle) over the strip width: resolution independent and exact for a flat surface,
-    compression included.
+    compression included. In 3D the strip is a vertical prism over a rectangle of the floor,
+    the areas are volumes and the width is the rectangle's area.
 
     Args:
-        x: (N,) particle x positions, m.
+        x: (N,) particle x positions, m; in 3D (N, 2) horizontal positions (x, z).
         j: (N,) volume ratios J (-).
-        particle_area: rest area of one particle, m^2.
-        x_lo: left edge of the strip, m.
-        x_hi: right edge of the strip, m.
+        particle_area: rest area of one particle, m^2, or (N,) per particle (rest volumes,
+            m^3, in 3D).
+        x_lo: left edge of the strip, m; in 3D the lower corner (x, z) of the rectangle.
+        x_hi: right edge of the strip, m; in 3D the upper corner (x, z).
         floor_y: y of the floor, m.
 
     Returns:
         The surface height y_s, m.
     """
-    if not x_hi > x_lo:
+    lo, hi = np.atleast_1d(x_lo).astype(np.float64), np.atleast_1d(x_hi).astype(np.float64)
+    if not np.all(hi > lo):
         raise ValueError(f"the strip needs x_hi > x_lo, got [{x_lo}, {x_hi}]")
-    inside = (x >= x_lo) & (x < x_hi)
-    return float(floor_y + particle_area * np.sum(np.asarray(j)[inside]) / (x_hi - x_lo))
+    xs = np.asarray(x).reshape(len(j), -1)
+    inside = np.all((xs >= lo) & (xs < hi), axis=1)
+    width = float(np.prod(hi - lo))
+    if np.ndim(particle_area) == 0:
+        return float(floor_y + particle_area * np.sum(np.asarray(j)[inside]) / width)
+    water = np.asarray(particle_area, dtype=np.float64) * np.asarray(j, dtype=np.float64)
+    return float(floor_y + np.sum(water[inside]) / width)
 
 
-def submerged_fraction(center_y: float, radius: float, surface_y: float) -> float:
-    """Area fraction of a disc below a horizontal surface (a circular segment over pi R^2).
+def submerged_fraction(center_y: float, radius: float, surface_y: float, dim: int = 2) -> float:
+    """Fraction of a disc (sphere) below a horizontal surface.
+
+    2D: the circular segment over pi R^2. 3D: the spherical cap, pi h^2 (3R - h) / 3 over
+    4/3 pi R^3, i.e. t^2 (3 - 2t) with t = h / (2R).
 
     Args:
-        center_y: height of the disc centre, m.
-        radius: disc radius R, m.
+        center_y: height of the disc (sphere) centre, m.
+        radius: radius R, m.
         surface_y: height of the surface, m.
+        dim: 2 (disc, area fraction) or 3 (sphere, volume fraction).
 
     Returns:
         The submerged fraction in [0, 1].
@@ -150,20 +174,24 @@ def submerged_fraction(center_y: float, radius: float, surface_y: float) -> floa
     if radius <= 0:
         raise ValueError(f"radius must be > 0, got {radius}")
     h = min(max(surface_y - (center_y - radius), 0.0), 2.0 * radius)  # submerged depth, m
+    if dim == 3:
+        t = h / (2.0 * radius)
+        return t * t * (3.0 - 2.0 * t)
     segment = radius**2 * math.acos((radius - h) / radius) - (radius - h) * math.sqrt(
         max(2.0 * radius * h - h * h, 0.0)
     )
     return segment / (math.pi * radius**2)
 
 
-def equilibrium_depth_fraction(density_ratio: float) -> float:
-    """Depth fraction h / (2R) at which a disc of the given density ratio floats.
+def equilibrium_depth_fraction(density_ratio: float, dim: int = 2) -> float:
+    """Depth fraction h / (2R) at which a disc (sphere) of the given density ratio floats.
 
-    Solves submerged_fraction(h) = density_ratio by bisection (the segment area is monotone in
-    h); used to place floating balls near their equilibrium.
+    Solves submerged_fraction(h) = density_ratio by bisection (the submerged area or volume
+    is monotone in h); used to place floating balls near their equilibrium.
 
     Args:
         density_ratio: ball density over water density, in (0, 1).
+        dim: 2 (disc) or 3 (sphere).
 
     Returns:
         h / (2 R) in (0, 1).
@@ -173,7 +201,7 @@ def equilibrium_depth_fraction(density_ratio: float) -> float:
     lo, hi = 0.0, 1.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if submerged_fraction(1.0, 1.0, 2.0 * mid) < density_ratio:
+        if submerged_fraction(1.0, 1.0, 2.0 * mid, dim) < density_ratio:
             lo = mid
         else:
             hi = mid
@@ -188,8 +216,8 @@ def top_height(y: np.ndarray, particle_area: float, top_area: float) -> float:
 
     Args:
         y: (N,) particle heights, m.
-        particle_area: rest area of one particle, m^2.
-        top_area: water area allowed above the returned height, m^2.
+        particle_area: rest area of one particle, m^2 (in 3D its rest volume, m^3).
+        top_area: water area allowed above the returned height, m^2 (in 3D a volume, m^3).
 
     Returns:
         The height, m (``-inf`` with no particles).
@@ -309,12 +337,13 @@ def flux_centreline(
         x: (N,) particle x, m.
         y: (N,) particle heights, m.
         u: (N,) horizontal velocities, m/s.
-        particle_area: rest area of one particle, m^2.
+        particle_area: rest area of one particle, m^2 (in 3D its rest volume, m^3: the
+            thickness is then the jet's cross-section area, m^2).
         edges: (K + 1,) increasing column edges, m.
 
     Returns:
         ``(centre, thickness)``: (K,) heights in m (NaN in a column without forward flux)
-        and (K,) thicknesses in m.
+        and (K,) thicknesses in m (cross-section areas in m^2 in 3D).
     """
     k = np.searchsorted(edges, x, side="right") - 1
     inside = (k >= 0) & (k < edges.size - 1)
@@ -326,3 +355,90 @@ def flux_centreline(
     with np.errstate(invalid="ignore", divide="ignore"):
         centre = np.where(flux > 0, moment / flux, np.nan)
     return centre, area / np.diff(edges)
+
+
+def top_surface_level(horizontal: np.ndarray, y: np.ndarray, spacing: float) -> float:
+    """Mean over particle columns of the top particle's height plus half a spacing.
+
+    The free surface as the particle positions show it (against ``water_level``, which
+    reads it from the volume ratios J). Columns are the squares (2D: intervals) of side
+    ``spacing`` of the floor that hold a particle.
+
+    Args:
+        horizontal: (N,) x positions (2D) or (N, 2) (x, z) positions (3D), m.
+        y: (N,) heights, m.
+        spacing: particle spacing, m.
+
+    Returns:
+        The mean surface height, m.
+    """
+    cols = np.floor(np.asarray(horizontal).reshape(len(y), -1) / spacing).astype(np.int64)
+    _, key = np.unique(cols, axis=0, return_inverse=True)
+    key = key.reshape(-1)
+    top = np.full(key.max() + 1, -np.inf)
+    np.maximum.at(top, key, np.asarray(y, dtype=np.float64))
+    return float(np.mean(top) + 0.5 * spacing)
+
+
+def plane_fluxes(
+    x: np.ndarray, u: np.ndarray, mass: np.ndarray, edges: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mass and momentum flux of a flow through vertical planes, averaged over columns.
+
+    In a column [edges[k], edges[k + 1]) the mass flux through a plane x = const, averaged
+    over the planes of the column, is sum(m u) / width; the flux of x-momentum
+    sum(m u^2) / width. For a steady free jet (no pressure, no horizontal force) both are
+    the same in every column: rho q and rho q u (continuity, and Newton along x).
+
+    Args:
+        x: (N,) particle x, m.
+        u: (N,) particle x velocities, m/s.
+        mass: (N,) particle masses, kg (kg/m in 2D).
+        edges: (K + 1,) increasing column edges, m.
+
+    Returns:
+        ``(mass_flux, momentum_flux)``, each (K,): kg/s and N (per m in 2D).
+    """
+    k = np.searchsorted(edges, x, side="right") - 1
+    ok = (k >= 0) & (k < edges.size - 1)
+    mu = np.asarray(mass, dtype=np.float64)[ok] * np.asarray(u, dtype=np.float64)[ok]
+    width = np.diff(edges)
+    mass_flux = np.bincount(k[ok], weights=mu, minlength=width.size) / width
+    momentum_flux = np.bincount(k[ok], weights=mu * u[ok], minlength=width.size) / width
+    return mass_flux, momentum_flux
+
+
+def apic_angular_momentum(
+    x: np.ndarray,
+    v: np.ndarray,
+    mass: np.ndarray,
+    C: np.ndarray,
+    dx: float,
+    origin: np.ndarray,
+) -> np.ndarray:
+    """Angular momentum of 3D APIC particles about ``origin``, their affine spin included.
+
+    An APIC particle carries the velocity field v + C (x' - x) over its B-spline support, so
+    its angular momentum is m (x - o) x v plus the spin of the affine part,
+    m eps_abc D_bd C_cd with the inertia-like D = dx^2 / 4 I of quadratic B-splines
+    (Jiang et al. 2015, ACM TOG 34(4):51): m dx^2 / 4 times the axial vector of C - C^T,
+    (C_zy - C_yz, C_xz - C_zx, C_yx - C_xy). Transfers to and from the grid conserve this sum,
+    not the first term alone.
+
+    Args:
+        x: (N, 3) positions, m.
+        v: (N, 3) velocities, m/s.
+        mass: (N,) masses, kg.
+        C: (N, 3, 3) APIC affine matrices, 1/s.
+        dx: grid cell size, m.
+        origin: (3,) the reference point, m.
+
+    Returns:
+        (3,) angular momentum, kg m^2/s.
+    """
+    m = np.asarray(mass, dtype=np.float64)[:, None]
+    r = np.asarray(x, dtype=np.float64) - np.asarray(origin, dtype=np.float64)
+    orbital = (m * np.cross(r, np.asarray(v, dtype=np.float64))).sum(0)
+    c = np.asarray(C, dtype=np.float64)
+    axial = np.stack([c[:, 2, 1] - c[:, 1, 2], c[:, 0, 2] - c[:, 2, 0], c[:, 1, 0] - c[:, 0, 1]], 1)
+    return orbital + 0.25 * dx * dx * (m * axial).sum(0)
