@@ -102,3 +102,55 @@ INCLINED_EDGE_RANGE = (0.93, 1.03)
 # emission rows of one spacing and the column binning); its apex height within 3 %.
 INCLINED_CENTRE_TOL = 0.15
 INCLINED_APEX_TOL = 0.03
+
+# ---- 3D (scene_3d, scene_3d_flow): the same laws as in 2D, on the 3D solver. Where a 3D check
+# repeats a 2D one it keeps the 2D tolerance above: hydrostatics (HYDRO_*, layers of 2 cells at
+# 10-12 cells per depth), a fixed body's force (FIXED_BALL_TOL: for the half-submerged sphere
+# dx/8 of level moves V_sub by 3 dx / (16 R), 5 % at R = 4 dx, as the disc's 4 %), the vertical
+# jet (JET_RISE_TOL, JET_HEAD_RANGE), the inclined jet's centreline (INCLINED_CENTRE_TOL,
+# INCLINED_APEX_TOL) and the collapse (DAM_*: a slab spanning the channel between slip walls
+# is the experiment's two-dimensional flow).
+
+
+def archimedes_tol_3d(cells_per_radius: float) -> float:
+    """Tolerance on a floating sphere's submerged volume fraction at R = n dx.
+
+    As in 2D the free surface and the fluid-sphere interface are each resolved to ~dx/4, so
+    the submerged depth to ~dx/2; a sphere's volume fraction changes with depth by at most
+    3 / (4R) (at its equator), so the fraction is known to 3 dx / (8 R): 0.125 at R = 3 dx,
+    0.094 at R = 4 dx.
+    """
+    return 3.0 / (8.0 * cells_per_radius)
+
+
+# Across the span of the 3D collapse, the fronts of four z-slices within 0.1 a: two particle
+# spacings at 10 cells per a (a slice's front has a quarter of the particles of the whole).
+DAM_SPAN_TOL = 0.1
+# Its z velocity, which a flow between slip walls does not have: RMS within 5 % of the RMS
+# speed (the particle lattice's noise; a real three-dimensional instability would be O(1)).
+DAM_VZ_TOL = 0.05
+# The inclined jet's fluxes through vertical planes, mass against rho q and x-momentum
+# against rho q v cos a: a column of 2 cells holds ~4 emission rows of a jet 3 cells across,
+# so one row more or less is ~25 % of a snapshot; the window's ~10 snapshots and the
+# columns' mixed phases average it to a few per cent. The first column, which holds the
+# nozzle and the rows not yet emitted, is left out.
+JET_FLUX_TOL = 0.05
+# The jet's cross-section in the column of its apex against continuity, pi w^2 / (4 cos a):
+# the 2D check's 15 % on the thickness there.
+JET_AREA_TOL = 0.15
+# Zero-gravity collision, total linear momentum (fluid + sphere) against its start, relative
+# to it. The sphere carries most of it, and every substep recomputes its velocity in float32
+# (the 6 x 6 contact solve), rounding its momentum by up to 2^-24 ~ 6e-8: over the run's ~600
+# substeps that is sqrt(600) x 6e-8 ~ 1.5e-6 if the roundings are random and at most
+# 600 x 6e-8 ~ 3.6e-5 if they all err the same way. A coupling that missed the momentum of
+# one contact node per substep would be off by ~1e-2.
+MOMENTUM_3D_TOL = 3.6e-5
+# Total angular momentum about the centre of mass, the APIC particles' affine spin included
+# (metrics.apic_angular_momentum): the transfers conserve it exactly, but a particle that ends
+# a substep inside the sphere's skin is moved to its surface, a position fix that changes
+# m r x v; within 1e-3 of the start. Without the affine spin the sum drifts by ~1e-2 in the
+# same run: the check tells the two apart.
+ANGULAR_3D_TOL = 1e-3
+# The collision must not touch a wall (no external impulse): no particle nearer a wall than
+# 1.5 dx, where its B-spline stencil would reach the wall's nodes.
+COLLISION_WALL_GAP = 1.5

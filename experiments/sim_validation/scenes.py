@@ -1,9 +1,9 @@
 """What the validation scenes share: a CPU solver factory, boundaries and grid presets.
 
-The scene runners (``scene_dam``, ``scene_tank``, ``scene_jet``, ``scene_inclined``) build
-their scenes through ``cpu_solver`` with the public ``pearl_fluid.sim`` API only; the solver is
-imported when a scene is built, so importing this package needs neither Taichi nor the
-solver.
+The scene runners (``scene_dam``, ``scene_tank``, ``scene_jet``, ``scene_inclined``, and in 3D
+``scene_3d``, ``scene_3d_flow``) build their scenes through ``cpu_solver`` with the public
+``pearl_fluid.sim`` API only; the solver is imported when a scene is built, so importing this
+package needs neither Taichi nor the solver.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ if TYPE_CHECKING:
 # the two boundary sets of the scenes: a closed wall box, and a box open on every side
 WALLS = {"left": "wall", "right": "wall", "bottom": "wall", "top": "wall"}
 JET_BOX = {"left": "open", "right": "open", "bottom": "open", "top": "open"}
+WALLS_3D = {**WALLS, "front": "wall", "back": "wall"}  # the closed box of the 3D scenes
 # the solver's time stepping in every scene (``validate_sim.py --time-step``)
 TIME_STEP = "fixed"
 
@@ -53,4 +54,19 @@ FINE_GRIDS = {
     "tank_cells_per_depth": (8, 16, 24),
     "jet": (3, 6),
     "inclined": (3, 6),
+}
+# 3D (scene_3d, scene_3d_flow): a 3D solver compiles for about a minute on this CPU and runs
+# cheaply, so each preset is one solver per scene and grid. The tests run TEST_3D (two
+# compilations); ``validate_sim.py --dim 3`` runs FINE_3D, whose first tank is the tests'
+# (the same compiled solver, a longer settling).
+TEST_3D = {
+    "tank": {"cells_per_radius": 3, "settle": 0.6, "average": 0.3, "samples": 8},
+    "flow": {"cells_per_a": 10},
+}
+FINE_3D = {
+    "tank": (
+        {"cells_per_radius": 3},
+        {"cells_per_radius": 4},
+    ),
+    "flow": ({"cells_per_a": 10},),
 }
