@@ -112,9 +112,24 @@ def write_doc(doc: Path, table: list[str], ball_rows: list[str], note: str) -> N
         ball_rows: the Markdown rows of the F1 table.
         note: the line under the table saying how it was produced.
     """
+    replace_blocks(doc, {"TABLE": [*table, "", note], "F1ROWS": ball_rows})
+
+
+def replace_blocks(doc: Path, blocks: dict[str, list[str]]) -> None:
+    """Replace the lines between ``<!-- NAME:BEGIN -->`` and ``<!-- NAME:END -->`` of a page.
+
+    Args:
+        doc: the Markdown page.
+        blocks: marker name -> the new lines between its markers.
+
+    Raises:
+        ValueError: a marker pair is missing (nothing is written then).
+    """
     text = doc.read_text()
-    for name, lines in (("TABLE", [*table, "", note]), ("F1ROWS", ball_rows)):
+    for name, lines in blocks.items():
         begin, end = f"<!-- {name}:BEGIN -->", f"<!-- {name}:END -->"
+        if begin not in text or end not in text:
+            raise ValueError(f"{doc} has no {begin} ... {end} block")
         head, rest = text.split(begin, 1)
         _, tail = rest.split(end, 1)
         text = head + begin + "\n" + "\n".join(lines) + "\n" + end + tail
