@@ -56,12 +56,12 @@ def write_figure_3d(tanks: list[Tank3D], flows: list[Flow3D], out: Path) -> Path
 
     ax = axs[0, 1]
     for t in tanks:
-        ax.plot(t.p, t.y, "o-", ms=3, label=f"EOS on J, {round(t.depth / t.dx)} cells/H")
-    t = tanks[-1]
-    yy = np.linspace(0.0, t.level, 20)
-    ax.plot(RHO_WATER * t.g * (t.level - yy), yy, "k--", label="rho g (H - y)")
-    ax.set(xlabel="p (Pa)", ylabel="y (m)")
-    ax.set_title("Still 3D tank")
+        scale = RHO_WATER * t.g * t.level  # the floor's hydrostatic pressure, Pa
+        label = f"EOS on J, {round(t.depth / t.dx)} cells/H"
+        ax.plot(t.p / scale, t.y / t.level, "o-", ms=3, label=label)
+    ax.plot([1.0, 0.0], [0.0, 1.0], "k--", label="rho g (H - y)")
+    ax.set(xlabel="p / (rho g H)", ylabel="y / H", xlim=(0, 1.05), ylim=(0, 1.05))
+    ax.set_title("Still 3D tank (H from the water volume)")
     ax.legend(fontsize=7)
 
     ax = axs[0, 2]

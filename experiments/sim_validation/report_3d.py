@@ -188,7 +188,9 @@ def rows_flow_3d(flows: list[Flow3D]) -> list[tuple[str, ...]]:
                 f"3D inclined jet {f.angle:.0f} deg, {n_w} cells/outlet: upper edge",
                 "(no closed form: the cross-section's shape is free)",
                 f"apex {f.edge_apex:.4f} m = {f.edge_apex / f.apex_ballistic:.3f} x the "
-                f"centre's; rigid lip {_lip(f) / f.apex_ballistic:.3f} x",
+                f"centre's (round section {_edge(f, 0.5) / f.apex_ballistic:.3f} x, widened "
+                f"in-plane {_edge(f, 1.0) / f.apex_ballistic:.3f} x, rigid lip "
+                f"{_edge(f, -1.0) / f.apex_ballistic:.3f} x)",
                 "(reported)",
                 "-",
             )
@@ -240,6 +242,11 @@ def rows_flow_3d(flows: list[Flow3D]) -> list[tuple[str, ...]]:
     return rows
 
 
-def _lip(f: Flow3D) -> float:
-    """The upper lip's own parabola's apex: apex + (w / 2) cos a (a rigid cross-section)."""
-    return f.apex_ballistic + 0.5 * f.width * math.cos(math.radians(f.angle))
+def _edge(f: Flow3D, power: float) -> float:
+    """The inclined jet's upper edge at the apex if its section were widened as (cos a)^-p.
+
+    ``power`` 0.5: a round section of the area pi w^2 / (4 cos a) continuity gives it; 1: all
+    the widening in the plane of the jet (the 2D slender jet); -1: the nozzle's section
+    carried rigidly (the upper lip's own parabola, apex + (w / 2) cos a).
+    """
+    return f.apex_ballistic + 0.5 * f.width * math.cos(math.radians(f.angle)) ** -power
