@@ -223,6 +223,8 @@ class Bodies:
         self.counter[e] = ctr + ti.u32(1)
         amp = self.prm[e, P_TURB_A]
         width = self.prm[e, P_OUTLET]
+        mat = ti.cast(self.prm[e, P_EMIT_MAT], ti.i32)
+        n = self.n_part[e]  # kept in a local while rows are released (one store at the end)
         n_row = ti.max(1, ti.cast(ti.round(width / s), ti.i32))
         h = width / n_row  # spacing across the jet: a row spans the outlet exactly, m
         if ti.static(self.D == 2):
@@ -232,12 +234,13 @@ class Bodies:
             d = axis(self.emit_ang[e] + amp * xi[1])
             perp = vec2(d.y, -d.x)
             area = s * h  # rest area of an emitted particle (rows are s apart along the jet), m^2
+            vel = self.emit_vel[e] + speed * d
             travel = self.emit_travel[e] + speed * dt
             while travel >= s:
                 travel -= s
                 for r in range(n_row):
                     p = self.emit_pos[e] + (r - 0.5 * (n_row - 1)) * h * perp + travel * d
-                    self.emit_particle(e, p, self.emit_vel[e] + speed * d, area)
+                    n = self.emit_particle(e, n, p, vel, area, mat)
             self.emit_travel[e] = travel
         else:
             noise = normal_quad(self.seed[e], ctr)
@@ -259,6 +262,7 @@ class Bodies:
                 if oa * oa + ob * ob <= rad2:
                     n_disc += 1
             vol = s * (0.25 * 3.141592653589793 * width * width) / n_disc
+            vel = self.emit_vel[e] + speed * d
             travel = self.emit_travel[e] + speed * dt
             while travel >= s:
                 travel -= s
@@ -266,19 +270,21 @@ class Bodies:
                     oa, ob = (a - 0.5 * (n_row - 1)) * h, (b - 0.5 * (n_row - 1)) * h
                     if oa * oa + ob * ob <= rad2:
                         p = self.emit_pos[e] + oa * e1 + ob * e2 + travel * d
-                        self.emit_particle(e, p, self.emit_vel[e] + speed * d, vol)
+                        n = self.emit_particle(e, n, p, vel, vol, mat)
             self.emit_travel[e] = travel
+        self.n_part[e] = n
 
     @ti.func
-    def emit_particle(self, e, p, vel, vol):
-        """Append one particle at p (m) with velocity vel (m/s) and rest volume vol, if p is
-        inside the box and the pool has room (else it is counted in ``dropped``)."""
+    def emit_particle(self, e, n, p, vel, vol, mat):
+        """Put a particle of material ``mat`` at p (m) with velocity vel (m/s) and rest volume
+        vol into slot n of env e if p is inside the box and the pool has room (else count it
+        in ``dropped``); return the next free slot."""
         inside = True
         for d in ti.static(range(self.D)):
             if not (0.0 <= p[d] <= self.domain[d]):
                 inside = False
+        out = n
         if inside:
-            n = self.n_part[e]
             if n < self.P:
                 self.x[e, n] = p
                 self.v[e, n] = vel
@@ -286,10 +292,11 @@ class Bodies:
                 self.F[e, n] = ti.Matrix.identity(ti.f32, self.D)
                 self.J[e, n] = 1.0
                 self.vol[e, n] = vol
-                self.mat[e, n] = ti.cast(self.prm[e, P_EMIT_MAT], ti.i32)
-                self.n_part[e] = n + 1
+                self.mat[e, n] = mat
+                out = n + 1
             else:
                 self.dropped[e] += 1
+        return out
 
     # ------------------------------------------------------------------ 4-6. ball on the grid
     @ti.func
