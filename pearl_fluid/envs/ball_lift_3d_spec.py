@@ -24,8 +24,8 @@ DEFAULT_TASK_3D: dict[str, Any] = {**DEFAULT_TASK, "ball_density": 300.0}
 #: 1 m cube, y up, open on its four sides and at the bottom, bouncing at the top, as the 2D
 #: box; 32 cells along each side (dx = 3.1 cm, at most the smallest ball radius of the
 #: ``ball_lift_3d`` ranges, 4 cm; 24 cells would make dx 4.2 cm); a pool of 8192 particles
-#: per env, several times what the strongest jet keeps in the box (1735 at most over
-#: four 150-step PD episodes, 4.5 m/s through 5 cm included).
+#: per env, four times what the strongest jets keep in the box (2081 at most over four
+#: 150-step PD episodes on training tasks, 4.5 m/s through 5 cm included).
 SOLVER_3D: dict[str, Any] = {
     "dim": 3,
     "domain": (1.0, 1.0, 1.0),
