@@ -10,9 +10,9 @@ experiments/sim_validation/reference.py and docs/sim_validation.md ("3D").
 
 A 3D solver compiles for about a minute on a CPU and runs cheaply, so the scenes run once, in
 ``validate_sim.py --dim 3 --coarse`` in a subprocess on one CPU thread (the determinism check
-needs it; the session's Taichi runtime uses every core), which records them for the tests: two
-solver compilations in all. The measurement functions new in 3D are tested first, on synthetic
-particle sets with known answers.
+needs it; the test process's Taichi runtime uses every core), which records them for the
+tests: two solver compilations in all. The measurement functions that 3D adds are tested first,
+on synthetic particle sets with known answers.
 """
 
 from __future__ import annotations
