@@ -1,7 +1,8 @@
 """Episode runners for controllers: one env, or one batch of BallLift envs at once.
 
-A controller is anything with ``act(obs, info) -> (2,) float32`` and, optionally,
-``reset(seed)`` (``controllers.py``, the MPC of ``mpc.py``, a human in ``play.py``).
+A controller is anything with ``act(obs, info) -> (A,) float32`` (A the env's action size: 2
+for BallLift, 4 for BallLift3D) and, optionally, ``reset(seed)`` (``controllers.py``, the MPC
+of ``mpc.py``, a human in ``play.py``).
 ``run_episode`` plays one episode of a Gymnasium env and returns the return, the actions,
 the ball-height trace and, if asked, the frames; ``run_vector_episodes`` plays one episode per
 env of a vector env with one controller per env, all envs stepping together.
@@ -14,6 +15,16 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+
+def action_shape(env: Any) -> tuple[int, ...]:
+    """Shape of one action of ``env``: ``single_action_space``'s for a batched env, else
+    ``action_space``'s; (2,) when the env has neither (BallLift's, for duck-typed envs)."""
+    space = getattr(env, "single_action_space", None)
+    if space is None:
+        space = getattr(env, "action_space", None)
+    shape = getattr(space, "shape", None)
+    return (2,) if shape is None else tuple(int(k) for k in shape)
 
 
 def run_episode(
@@ -29,10 +40,11 @@ def run_episode(
         render: record ``env.render()`` after the reset and after every step (``frames``).
 
     Returns:
-        dict with ``actions`` (T, 2), ``rewards`` (T,), ``reward_velocity`` (T,) (the
-        velocity term, NaN for envs without it), ``heights`` (T + 1,) m (NaN when the env has
-        no ball), ``times`` (T + 1,) s, ``return``, ``target_height``, ``terminated``,
-        ``ball_left_box``, and with ``render`` ``frames`` (list of (H, W, 3) uint8).
+        dict with ``actions`` (T, A) (A = ``action_shape(env)``: 2, 4 in 3D), ``rewards``
+        (T,), ``reward_velocity`` (T,) (the velocity term, NaN for envs without it),
+        ``heights`` (T + 1,) m (NaN when the env has no ball), ``times`` (T + 1,) s,
+        ``return``, ``target_height``, ``terminated``, ``ball_left_box``, and with ``render``
+        ``frames`` (list of (H, W, 3) uint8).
     """
     if hasattr(controller, "reset"):
         controller.reset(seed)
@@ -57,7 +69,7 @@ def run_episode(
         if terminated or truncated:
             break
     out = {
-        "actions": np.array(actions, dtype=np.float32).reshape(-1, 2),
+        "actions": np.array(actions, dtype=np.float32).reshape(-1, *action_shape(env)),
         "rewards": np.array(rewards),
         "reward_velocity": np.array(reward_v),
         "heights": np.array(heights),
@@ -95,7 +107,8 @@ def run_vector_episodes(
         render_envs: environments whose RGB frames are recorded every step (``frames``).
 
     Returns:
-        One ``run_episode``-style dict per environment: ``actions`` (T, 2), ``rewards`` (T,),
+        One ``run_episode``-style dict per environment: ``actions`` (T, A) (A the size of
+        ``venv.single_action_space``: 2, 4 in 3D), ``rewards`` (T,),
         ``reward_velocity`` (T,), ``heights`` (T + 1,) m, ``times`` (T + 1,) s, ``return``,
         ``target_height``, ``terminated``, ``ball_left_box``, ``metrics`` (the env's
         ``episode_metrics`` info entries summed over the episode), and for ``render_envs``
@@ -128,8 +141,9 @@ def run_vector_episodes(
     done = np.zeros(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
     left = np.zeros(n, dtype=bool)
+    shape = action_shape(venv)
     for _ in range(steps):
-        batch = np.zeros((n, 2), dtype=np.float32)
+        batch = np.zeros((n, *shape), dtype=np.float32)
         for i in np.flatnonzero(~done):
             single = {k: obs[k][i] for k in keys}
             batch[i] = controllers[i].act(single, infos[i])
@@ -152,7 +166,7 @@ def run_vector_episodes(
         done |= np.asarray(term, dtype=bool) | np.asarray(trunc, dtype=bool)
     out = [
         {
-            "actions": np.array(actions[i], dtype=np.float32).reshape(-1, 2),
+            "actions": np.array(actions[i], dtype=np.float32).reshape(-1, *shape),
             "rewards": np.array(rewards[i]),
             "reward_velocity": np.array(reward_v[i]),
             "heights": np.array(heights[i]),
