@@ -131,6 +131,19 @@ def test_mass_is_conserved_in_the_closed_part_of_the_box(rec):
     assert set(np.unique(rec["mat0"]).tolist()) == {0, 1}
 
 
+def test_jelly_holds_its_shape_where_water_flows(rec):
+    """After 0.12 s under gravity the jelly cube (0.08 m) is still a cube to within a
+    particle spacing or two, its top at its height; the water slab beside it has moved."""
+    x, mat = rec["x0"], rec["mat0"]
+    jelly = x[mat == 1]
+    extent = jelly.max(0) - jelly.min(0)
+    spacing = 0.4 / 16 / 2
+    assert np.all(np.abs(extent - (0.08 - spacing)) < 2 * spacing), extent
+    assert jelly[:, 1].max() == pytest.approx(0.08 - spacing / 2, abs=spacing)
+    water = x[mat == 0]
+    assert water[:, 0].min() < 0.25 - spacing  # it spreads toward the open side
+
+
 def test_zero_gravity_collision_conserves_momentum(rec):
     """Fluid + ball momentum (3 components) is unchanged by the implicit 6-DoF coupling, while
     the ball has given most of its momentum to the blob."""
