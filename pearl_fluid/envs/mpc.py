@@ -1,7 +1,8 @@
-"""A sampling MPC for BallLift that plans in exact clones of the real simulator.
+"""A sampling MPC for BallLift (2D and 3D) that plans in exact clones of the real simulator.
 
 The reference ceiling of the task: a controller whose model *is* the simulator. The real
-episode runs in env 0 of one batched solver (``BallLift(..., planning_envs=N)``); before
+episode runs in env 0 of one batched solver (``BallLift(..., planning_envs=N)``, or
+``BallLift3D``); before
 every control step the planner copies env 0 into the N scratch envs (``BallLiftSim.copy_env``,
 device-side) and scores action sequences there, all clones stepping together in one solver
 launch per step.
@@ -32,6 +33,10 @@ Two modes, differing only in what the clones know of the future turbulence:
 
 In ``oracle`` mode the predicted return of the executed step equals the real reward (the
 clones are bitwise copies on the CPU with one thread), which ``last_plan`` lets a test check.
+
+Actions have the env's size A (``sim.n_act``: 2 in 2D; 4 in 3D, the tube's x and z
+accelerations and its two tilt accelerations): every sequence is (horizon, A), perturbed
+entry by entry, and the PD candidate is the 3D ``PDController`` on a 3D env.
 
 Cost: ``rounds * horizon`` batched control steps of ``1 + candidates * draws`` envs per real
 step; see ``MPCController.wall_time_s``.
@@ -129,26 +134,38 @@ def make_mpc_env(
     task: Mapping[str, Any] | None,
     config: Any = None,
     mpc: MPCConfig | Mapping[str, Any] | None = None,
+    env_class: type | None = None,
 ):
-    """A ``BallLift`` env with the planning envs that an MPC of settings ``mpc`` needs."""
+    """A BallLift env with the planning envs that an MPC of settings ``mpc`` needs.
+
+    Args:
+        task: task parameters (None = the env's defaults).
+        config: the env's settings (a config object or a mapping of its fields).
+        mpc: the planner's settings (``MPCConfig`` or a mapping of its fields).
+        env_class: ``BallLift`` or ``BallLift3D``; None = ``BallLift3D`` for a
+            ``BallLift3DConfig`` (what the ``ball_lift_3d`` family holds), else ``BallLift``.
+    """
     from pearl_fluid.envs.ball_lift import BallLift
+    from pearl_fluid.envs.ball_lift_3d import BallLift3D, BallLift3DConfig
 
     cfg = _mpc_config(mpc)
-    return BallLift(task, config, planning_envs=cfg.clones)
+    if env_class is None:
+        env_class = BallLift3D if isinstance(config, BallLift3DConfig) else BallLift
+    return env_class(task, config, planning_envs=cfg.clones)
 
 
 class MPCController:
     """Sampling MPC over clones of ``env``'s simulator (module docstring).
 
     Args:
-        env: a ``BallLift`` made with ``planning_envs >= candidates * draws`` (see
-            ``make_mpc_env``); the controller drives its env 0.
+        env: a ``BallLift`` or ``BallLift3D`` made with ``planning_envs >= candidates *
+            draws`` (see ``make_mpc_env``); the controller drives its env 0.
         task: unused (the clones copy env 0's task).
         **settings: ``MPCConfig`` fields, or ``config=MPCConfig(...)``.
 
     Attributes:
         wall_time_s: planning seconds since the last ``reset``.
-        last_plan: after ``act``: ``{"sequence": (H, 2), "predicted_rewards": (H,),
+        last_plan: after ``act``: ``{"sequence": (H, A), "predicted_rewards": (H,),
             "score": float}`` of the executed plan (the mean over draws in ``fair`` mode).
     """
 
@@ -183,17 +200,17 @@ class MPCController:
         self.last_plan = {}
 
     def act(self, obs: Mapping[str, np.ndarray], info: Mapping | None = None) -> np.ndarray:
-        """Plan from the real env's present state; returns the (2,) float32 action."""
+        """Plan from the real env's present state; returns the (A,) float32 action."""
         t0 = time.perf_counter()
-        cfg, H = self.cfg, self.cfg.horizon
-        mean = np.zeros((H, 2)) if self.plan is None else self.plan
-        std = np.full((H, 2), cfg.init_std)
+        cfg, H, A = self.cfg, self.cfg.horizon, self.sim.n_act
+        mean = np.zeros((H, A)) if self.plan is None else self.plan
+        std = np.full((H, A), cfg.init_std)
         state = np.asarray(obs["state"], dtype=np.float32)
         draw_seeds = self.rng.integers(0, 2**31 - 1, size=cfg.draws)
         best = (-math.inf, None, None)  # score, sequence, predicted rewards
         for r in range(cfg.rounds):
             knots = -(-H // cfg.hold)
-            noise = self.rng.standard_normal((cfg.candidates, knots, 2))
+            noise = self.rng.standard_normal((cfg.candidates, knots, A))
             noise = np.repeat(noise, cfg.hold, axis=1)[:, :H]
             seqs = mean[None] + std[None] * noise
             seqs[0] = mean
@@ -228,7 +245,7 @@ class MPCController:
         rewards = np.zeros((len(ids), H))
         alive = np.ones(len(ids), dtype=bool)
         states = np.repeat(state[None], len(ids), 0)
-        actions = np.zeros((sim.num_envs, 2))
+        actions = np.zeros((sim.num_envs, sim.n_act))
         for h in range(H):
             for j, e in enumerate(ids):
                 c = j // D

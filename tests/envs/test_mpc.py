@@ -1,10 +1,11 @@
-"""The sampling MPC: settings, clones of the real env, oracle predictions, fair draws."""
+"""The sampling MPC: settings, clones of the real env, oracle predictions, fair draws; 3D."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from pearl_fluid.envs.ball_lift_spec import make_config
 from pearl_fluid.envs.mpc import MPCConfig, MPCController, make_mpc_env
 
 SMALL = {"horizon": 3, "candidates": 2, "elites": 1, "rounds": 2}
@@ -74,3 +75,40 @@ def test_fair_clones_draw_their_own_turbulence(env) -> None:
     assert seeds[0] not in seeds[1:]
     ou = env.sim.solver.ou.to_numpy()
     assert np.isfinite(ou).all()
+
+
+# ---- 3D: the same planner on BallLift3D (actions (4,)) ------------------------------------
+SMALL_3D = {"horizon": 2, "candidates": 2, "elites": 1, "rounds": 1}
+
+
+@pytest.fixture(scope="module")
+def env3d(taichi_cpu):
+    """One BallLift3D with 2 planning envs (built once: a cold build compiles the 3D solver)."""
+    from pearl_fluid.envs.ball_lift_3d import BallLift3DConfig
+
+    config = make_config({"max_episode_steps": 4}, BallLift3DConfig)
+    return make_mpc_env(None, config, MPCConfig(**SMALL_3D))  # a 3D config: a BallLift3D
+
+
+def test_oracle_plans_four_entry_actions_in_3d(env3d) -> None:
+    from pearl_fluid.envs.ball_lift_3d import BallLift3D
+
+    assert isinstance(env3d, BallLift3D) and env3d.sim.num_envs == 3
+    mpc = MPCController(env3d, mode="oracle", **SMALL_3D)
+    assert mpc.pd.dim == 3  # the PD candidate is the 3D controller
+    obs, info = env3d.reset(seed=2)
+    mpc.reset(2)
+    for _ in range(2):
+        before = env3d.sim.get_state(0)
+        action = mpc.act(obs, info)
+        after = env3d.sim.get_state(0)
+        for key in before:  # planning never moves env 0
+            np.testing.assert_array_equal(before[key], after[key], err_msg=key)
+        assert action.shape == (4,) and action.dtype == np.float32
+        assert np.all(np.abs(action) <= 1.0)
+        assert mpc.last_plan["sequence"].shape == (SMALL_3D["horizon"], 4)
+        predicted = mpc.last_plan["predicted_rewards"][0]
+        obs, reward, term, _, info = env3d.step(action)
+        assert reward == pytest.approx(predicted, rel=1e-3, abs=1e-3)
+        if term:
+            break
