@@ -1,6 +1,6 @@
 """Human play: drive the tube in a Taichi GUI window, save the episode, replay it to video.
 
-Controls (``action_from_input`` maps them; both keys of a pair cancel out):
+Controls of ``BallLift`` (``action_from_input`` maps them; both keys of a pair cancel out):
 
 | input | action entry | meaning |
 |---|---|---|
@@ -10,12 +10,25 @@ Controls (``action_from_input`` maps them; both keys of a pair cancel out):
 | right mouse button (held) | ``a[1] = +1`` | rotate counter-clockwise |
 | ``Escape`` or closing the window | | end the episode early |
 
+Controls of ``BallLift3D`` (``action_from_input(pressed, dim=3)``; the default camera looks
+at the box from the front, +x to the right and +z towards the viewer, so "up" on the screen
+is -z):
+
+| input | action entry | meaning |
+|---|---|---|
+| ``A`` / Left arrow, ``D`` / Right arrow (held) | ``a[0] = -1`` / ``+1`` | tube to -x / +x |
+| ``W`` / Up arrow, ``S`` / Down arrow (held) | ``a[1] = -1`` / ``+1`` | tube to -z (away) / +z |
+| ``J``, ``L`` (held) | ``a[2] = +1`` / ``-1`` | tilt the jet to -x / +x |
+| left, right mouse button (held) | ``a[2] = -1`` / ``+1`` | as ``L`` / ``J`` (2D's rotation) |
+| ``I``, ``K`` (held) | ``a[3] = -1`` / ``+1`` | tilt the jet to -z (away) / +z |
+| ``Escape`` or closing the window | | end the episode early |
+
 ``play(env, out_dir)`` runs one episode at ``fps`` control steps per second (at most; a slow
 simulation runs slower) in a window the size of the env's frames (``render_width``, 512 px for
-BallLift) or ``window_width`` pixels wide, then writes ``out_dir/episode.npz`` (actions
-(T, 2), rewards (T,), heights (T + 1,) m, times (T + 1,) s, the reset seed, the target height
-and the task as JSON) and ``out_dir/episode_height.png`` (ball height vs time with the target
-line).
+BallLift; BallLift3D's ``render3d`` frames are 512 x 384) or ``window_width`` pixels wide,
+then writes ``out_dir/episode.npz`` (actions (T, A), A = 2 or 4 in 3D, rewards (T,), heights
+(T + 1,) m, times (T + 1,) s, the reset seed, the target height and the task as JSON) and
+``out_dir/episode_height.png`` (ball height vs time with the target line).
 ``replay_to_video(npz, env, video)`` re-runs the saved actions from the same seed and task
 and writes the frames to an MP4 (the replay matches the original to rounding level; with
 several CPU threads the chaotic jet lets such differences grow over long episodes).
@@ -39,28 +52,55 @@ RIGHT_KEYS = frozenset({"d", "right"})
 CLOCKWISE_BUTTON = "lmb"
 COUNTER_CLOCKWISE_BUTTON = "rmb"
 QUIT_KEYS = frozenset({"escape", "wmclose"})
+# 3D only (the 2D window ignores them): the tube along z, and the jet's two tilts.
+AWAY_KEYS = frozenset({"w", "up"})  # -z, into the screen
+TOWARD_KEYS = frozenset({"s", "down"})  # +z, out of the screen
+TILT_LEFT_KEY, TILT_RIGHT_KEY = "j", "l"  # the jet to -x (a[2] > 0) / +x
+TILT_AWAY_KEY, TILT_TOWARD_KEY = "i", "k"  # the jet to -z (a[3] < 0) / +z
 
 
-def action_from_input(pressed: Iterable[str]) -> np.ndarray:
-    """The action for the keys and mouse buttons currently held.
+def action_from_input(pressed: Iterable[str], dim: int = 2) -> np.ndarray:
+    """The action for the keys and mouse buttons currently held (module docstring's tables).
 
     Args:
         pressed: names of held keys/buttons as Taichi's GUI reports them (``"a"``, ``"Left"``,
             ``"LMB"``, ...); case is ignored.
+        dim: 2 for ``BallLift``, 3 for ``BallLift3D``.
 
     Returns:
-        float32 (2,): (horizontal, angular) acceleration command in {-1, 0, 1}.
+        float32 (2,) in {-1, 0, 1}: (horizontal, angular) acceleration command; in 3D (4,):
+        (x, z, tilt about z, tilt about x) acceleration commands.
     """
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
     held = {str(k).lower() for k in pressed}
-    horizontal = float(bool(held & RIGHT_KEYS)) - float(bool(held & LEFT_KEYS))
-    angular = float(COUNTER_CLOCKWISE_BUTTON in held) - float(CLOCKWISE_BUTTON in held)
-    return np.array([horizontal, angular], dtype=np.float32)
+
+    def axis(plus: bool, minus: bool) -> float:
+        return float(plus) - float(minus)
+
+    x = axis(bool(held & RIGHT_KEYS), bool(held & LEFT_KEYS))
+    # 2D's angle: + is counter-clockwise, which tilts the jet to -x.
+    spin_plus = COUNTER_CLOCKWISE_BUTTON in held or (dim == 3 and TILT_LEFT_KEY in held)
+    spin_minus = CLOCKWISE_BUTTON in held or (dim == 3 and TILT_RIGHT_KEY in held)
+    spin = axis(spin_plus, spin_minus)
+    if dim == 2:
+        return np.array([x, spin], dtype=np.float32)
+    z = axis(bool(held & TOWARD_KEYS), bool(held & AWAY_KEYS))
+    tilt_z = axis(TILT_TOWARD_KEY in held, TILT_AWAY_KEY in held)
+    return np.array([x, z, spin, tilt_z], dtype=np.float32)
 
 
 class InputState:
-    """Held keys and buttons, updated from GUI Press/Release events."""
+    """Held keys and buttons, updated from GUI Press/Release events.
 
-    def __init__(self) -> None:
+    Args:
+        dim: 2 or 3, the env's dimensions (``action_from_input``'s bindings).
+    """
+
+    def __init__(self, dim: int = 2) -> None:
+        if dim not in (2, 3):
+            raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+        self.dim = dim
         self.pressed: set[str] = set()
         self.quit = False
 
@@ -76,7 +116,7 @@ class InputState:
 
     def action(self) -> np.ndarray:
         """``action_from_input`` of the held inputs."""
-        return action_from_input(self.pressed)
+        return action_from_input(self.pressed, self.dim)
 
 
 def to_gui_image(frame: np.ndarray, width: int | None = None) -> np.ndarray:
@@ -93,6 +133,26 @@ def to_gui_image(frame: np.ndarray, width: int | None = None) -> np.ndarray:
         cols = (np.arange(width) * frame.shape[1]) // width
         frame = frame[rows[:, None], cols[None, :]]
     return np.ascontiguousarray(np.flipud(frame).transpose(1, 0, 2))
+
+
+#: The controls in one line, printed when the window opens (by dimension).
+HELP = {
+    2: "A/Left and D/Right accelerate the tube, left/right mouse button rotate it "
+    "clockwise/counter-clockwise, Escape ends the episode.",
+    3: "A/D (Left/Right) move the tube along x, W/S (Up/Down) along z (W away), J/L tilt the "
+    "jet to -x/+x (also right/left mouse button), I/K tilt it away/toward you, Escape ends "
+    "the episode.",
+}
+
+
+def _env_dim(env: Any) -> int:
+    """2 or 3: the solver's dimension of a BallLift env, else from the action size (4 = 3D)."""
+    sim = getattr(getattr(env, "unwrapped", env), "sim", None)
+    dim = getattr(sim, "dim", None)
+    if dim is None:
+        shape = getattr(getattr(env, "action_space", None), "shape", None)
+        dim = 3 if shape == (4,) else 2
+    return int(dim)
 
 
 def _task_json(env: Any) -> str:
@@ -134,7 +194,8 @@ def play(
     """Let a person control ``env`` in a Taichi GUI window for one episode and save it.
 
     Args:
-        env: an env with a (2,) action in [-1, 1] and ``render()`` (BallLift).
+        env: an env with a (2,) action in [-1, 1] and ``render()`` (BallLift), or a (4,) one
+            (BallLift3D: the 3D bindings, ``render3d`` frames).
         out_dir: folder for ``episode.npz`` and ``episode_height.png``.
         max_steps: stop after this many steps (None = at the end of the episode).
         fps: control steps (and frames) per second, at most.
@@ -158,16 +219,13 @@ def play(
     ):
         raise ValueError(f"window_width must be an int >= 16 or None, got {window_width!r}")
     out_dir = Path(out_dir)
+    dim = _env_dim(env)
     _, info = env.reset(seed=seed)
     image = to_gui_image(env.render(), window_width)
     gui = ti.GUI(title, res=image.shape[:2])
     gui.fps_limit = fps
-    print(
-        f"{title}: A/Left and D/Right accelerate the tube, left/right mouse button rotate it "
-        "clockwise/counter-clockwise, Escape ends the episode.",
-        flush=True,
-    )
-    state = InputState()
+    print(f"{title}: {HELP[dim]}", flush=True)
+    state = InputState(dim)
     dt = float(getattr(getattr(env, "sim", None), "step_duration", 1.0 / fps))
     actions, rewards = [], []
     heights = [float(info.get("ball_height", math.nan))]
@@ -195,7 +253,7 @@ def play(
     finally:
         gui.close()
     episode = {
-        "actions": np.array(actions, dtype=np.float32).reshape(-1, 2),
+        "actions": np.array(actions, dtype=np.float32).reshape(-1, 2 * (dim - 1)),
         "rewards": np.array(rewards),
         "heights": np.array(heights),
         "times": dt * np.arange(len(heights)),

@@ -1,5 +1,5 @@
-"""Human play: key/mouse mapping, window size, BallLift frames, and the real Taichi GUI window
-under Xvfb + xdotool."""
+"""Human play: key/mouse mapping (2D and 3D), window size, BallLift frames, a 3D episode
+through a scripted stand-in for the GUI, and the real Taichi GUI window under Xvfb + xdotool."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -46,6 +48,42 @@ def test_action_from_input(held, expected) -> None:
     assert a.dtype == np.float32 and a.tolist() == list(expected)
 
 
+@pytest.mark.parametrize(
+    ("held", "expected"),
+    [
+        ((), (0, 0, 0, 0)),
+        (("a",), (-1, 0, 0, 0)),
+        (("Right",), (1, 0, 0, 0)),
+        (("w",), (0, -1, 0, 0)),  # away from the viewer: -z
+        (("Up",), (0, -1, 0, 0)),
+        (("s",), (0, 1, 0, 0)),
+        (("Down",), (0, 1, 0, 0)),
+        (("w", "s"), (0, 0, 0, 0)),  # opposite keys cancel
+        (("j",), (0, 0, 1, 0)),  # + tilts the jet to -x
+        (("l",), (0, 0, -1, 0)),
+        (("LMB",), (0, 0, -1, 0)),  # clockwise, as in 2D
+        (("RMB",), (0, 0, 1, 0)),
+        (("j", "l"), (0, 0, 0, 0)),
+        (("i",), (0, 0, 0, -1)),  # + tilts the jet to +z (toward the viewer)
+        (("K",), (0, 0, 0, 1)),
+        (("D", "W", "J", "I"), (1, -1, 1, -1)),
+        (("Shift_L", "q"), (0, 0, 0, 0)),  # other keys do nothing
+    ],
+)
+def test_action_from_input_3d(held, expected) -> None:
+    a = action_from_input(held, dim=3)
+    assert a.dtype == np.float32 and a.tolist() == list(expected)
+
+
+def test_3d_keys_do_nothing_in_2d_and_dims_are_checked() -> None:
+    assert action_from_input(("w", "s", "j", "i", "k"), dim=2).tolist() == [0, 0]
+    assert action_from_input(("l",)).tolist() == [0, 0]
+    with pytest.raises(ValueError, match="dim"):
+        action_from_input((), dim=1)
+    with pytest.raises(ValueError, match="dim"):
+        InputState(dim=4)
+
+
 def test_input_state_tracks_press_and_release() -> None:
     s = InputState()
     s.handle("Press", "d")
@@ -58,6 +96,12 @@ def test_input_state_tracks_press_and_release() -> None:
     assert s.action().tolist() == [-1, 0] and not s.quit
     s.handle("Press", "Escape")
     assert s.quit
+    s3 = InputState(dim=3)
+    s3.handle("Press", "Up")
+    s3.handle("Press", "k")
+    assert s3.action().tolist() == [0, -1, 0, 1]
+    s3.handle("Release", "Up")
+    assert s3.action().tolist() == [0, 0, 0, 1]
 
 
 def test_gui_image_orientation() -> None:
@@ -104,6 +148,70 @@ def test_ball_lift_frames_follow_render_width_and_style(taichi_cpu) -> None:
     assert not np.array_equal(frames["water"], frames["speed"])
     with pytest.raises(ValueError, match="style"):
         env.sim.frame(0, [], style="smoke")
+
+
+class ScriptedGUI:
+    """Stands in for ``ti.GUI``: hands ``play`` one list of (kind, key) events per frame and
+    keeps the images it is shown."""
+
+    PRESS, RELEASE = "Press", "Release"
+    script: ClassVar[list[list[tuple[str, str]]]] = []
+    last: ClassVar[ScriptedGUI | None] = None
+
+    def __init__(self, title: str, res: tuple[int, int]) -> None:
+        self.res, self.running, self.fps_limit, self.images = res, True, None, []
+        self.frame, self.closed = 0, False
+        ScriptedGUI.last = self
+
+    def get_events(self, *kinds):
+        events = self.script[self.frame] if self.frame < len(self.script) else []
+        self.frame += 1
+        return [SimpleNamespace(type=kind, key=key) for kind, key in events]
+
+    def set_image(self, image: np.ndarray) -> None:
+        self.images.append(image.shape)
+
+    def show(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.closed = True
+
+
+@pytest.fixture(scope="module")
+def env3d(taichi_cpu):
+    """One BallLift3D for the module (a cold build compiles the 3D solver)."""
+    from pearl_fluid.envs.ball_lift_3d import BallLift3D
+
+    return BallLift3D(config={"max_episode_steps": 6})
+
+
+def test_play_3d_episode_through_a_scripted_window(env3d, tmp_path, monkeypatch) -> None:
+    """The play loop on BallLift3D: 3D bindings drive (4,) actions, the window shows
+    render3d frames (512 x 384), the saved episode replays to the same heights."""
+    import taichi as ti
+
+    press, release = ScriptedGUI.PRESS, ScriptedGUI.RELEASE
+    ScriptedGUI.script = [
+        [(press, "d"), (press, "w")],
+        [(release, "d"), (press, "j")],
+        [(release, "w"), (release, "j"), (press, "k"), (press, "LMB")],
+        [(press, "Escape")],
+    ]
+    monkeypatch.setattr(ti, "GUI", ScriptedGUI)
+    out = play(env3d, tmp_path / "play", fps=1000, seed=3)
+    gui = ScriptedGUI.last
+    assert gui.closed and gui.res == (512, 384)  # (W, H) of the 512 x 384 render3d frame
+    assert set(gui.images) == {(512, 384, 3)} and len(gui.images) == 4  # reset + 3 steps
+    assert out["steps"] == 3 and out["quit_early"]
+    data = np.load(out["episode_npz"])
+    expected = [[1, -1, 0, 0], [0, -1, 1, 0], [0, 0, -1, 1]]
+    assert data["actions"].shape == (3, 4) and data["actions"].tolist() == expected
+    assert len(data["heights"]) == 4 and data["heights"][0] > 0.8
+    assert Path(out["trace_png"]).stat().st_size > 1000
+    replay = replay_to_video(out["episode_npz"], env3d, tmp_path / "replay.mp4")
+    assert replay["steps"] == 3 and Path(replay["video"]).stat().st_size > 0
+    np.testing.assert_allclose(replay["heights"], data["heights"], atol=1e-3)
 
 
 #: Where every X server keeps its display locks and sockets: fixed by the X11 protocol's local
