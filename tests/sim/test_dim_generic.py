@@ -1,11 +1,11 @@
 """2D stays bit for bit what it was when the solver became dimension-generic.
 
 The solver runs one code path for 2D and 3D (stages.py); the 2D solver must compute exactly
-what the last 2D-only solver (commit b16fa34) computed. Four
-scenes (tube jet with fixed and adaptive substeps, fused and one launch per substep; walls,
-sticky and bouncing sides with jelly, a spinning ball and a free emitter) run on one CPU
-thread in a subprocess, and the SHA-256 of every read-out (particles, balls, tubes, the binned
-velocity field) must equal the digest recorded with that commit. A change that alters any 2D
+what the last 2D-only solver (commit b16fa34) computed. Four scenes (tube jet with fixed
+and adaptive substeps, fused and one launch per substep; walls, sticky and bouncing sides
+with jelly, a spinning ball and a free emitter) run on one CPU thread in a subprocess, and
+the SHA-256 of every read-out (particles, balls, tubes, the binned velocity field) must
+equal the digest recorded with that commit. A change that alters any 2D
 float, however slightly, fails here; if it is meant, record the new digests and say why in
 the changelog.
 """
