@@ -43,10 +43,7 @@ import numpy as np
 import taichi as ti
 
 from .config import MATERIALS, SolverConfig, lame, validate_param
-from .readers import Readers
-from .runtime import require_taichi
-from .snapshot import Snapshots
-from .stages import (
+from .layout import (
     P_BETA,
     P_BFLOOR,
     P_BULK,
@@ -70,8 +67,11 @@ from .stages import (
     P_TZMAX,
     P_TZMIN,
     P_VISC,
-    Stages,
 )
+from .readers import Readers
+from .runtime import require_taichi
+from .snapshot import Snapshots
+from .stages import Stages
 
 __all__ = ["Solver"]
 
