@@ -191,6 +191,10 @@ class TrainConfig:
     checkpoint_every: int = 10  # iterations between checkpoints (and at the end)
     resume: str | None = None  # run directory to continue exactly where it stopped
     torch_threads: int = 1  # torch intra-op threads (the simulator gets the other cores)
+    # Collect in a second process, one iteration ahead of the updates: the simulator and the
+    # learner each on a core of one run; iteration i's data come from the weights of i - 2
+    # instead of i - 1 (pearl_fluid/train/collector.py).
+    overlap: bool = False
 
 
 @dataclass

@@ -470,6 +470,27 @@ class PEARLAgent:
         return total, metrics
 
     # ---------------------------------------------------------------------------- checkpoint
+    def acting_state(self) -> dict[str, Any]:
+        """Copies of the weights that acting reads: the policy's and the encoder's (for a
+        collector in another process, ``train.overlap``)."""
+        out: dict[str, Any] = {
+            "policy": {
+                k: v.detach().cpu().clone() for k, v in self.nets.policy.state_dict().items()
+            }
+        }
+        if self.encoder is not None:
+            out["encoder"] = {
+                k: v.detach().cpu().clone() for k, v in self.encoder.state_dict().items()
+            }
+        return out
+
+    def load_acting_state(self, state: dict[str, Any]) -> None:
+        """Load the weights of :meth:`acting_state` (the critics, the optimizer, the counters and
+        the sampling generator stay as they are)."""
+        self.nets.policy.load_state_dict(state["policy"])
+        if self.encoder is not None:
+            self.encoder.load_state_dict(state["encoder"])
+
     def state_dict(self) -> dict[str, Any]:
         """All networks, targets, the optimizer, the sampling generator and counters, as plain
         tensors / numbers / strings (loadable with ``torch.load(weights_only=True)``)."""

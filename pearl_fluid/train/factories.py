@@ -144,8 +144,8 @@ def make_agent(cfg: DictConfig, obs_dim: int, action_dim: int) -> PEARLAgent:
 
 
 def make_buffers(
-    cfg: DictConfig, num_tasks: int, obs_dim: int, action_dim: int
-) -> tuple[MultiTaskReplayBuffer, MultiTaskReplayBuffer]:
+    cfg: DictConfig, num_tasks: int, obs_dim: int, action_dim: int, with_rl: bool = True
+) -> tuple[MultiTaskReplayBuffer | None, MultiTaskReplayBuffer]:
     """PEARL's two buffers over the training tasks: the RL buffer and the encoder buffer.
 
     Args:
@@ -153,12 +153,14 @@ def make_buffers(
         num_tasks: number of training tasks.
         obs_dim: D.
         action_dim: A.
+        with_rl: build the RL buffer (``False`` = ``None`` in its place: the collector
+            process of ``train.overlap`` needs only the encoder buffer).
 
     Returns:
         (RL buffer, encoder buffer).
     """
     cap = int(cfg.train.replay_buffer_size)
     return (
-        MultiTaskReplayBuffer(num_tasks, obs_dim, action_dim, cap),
+        MultiTaskReplayBuffer(num_tasks, obs_dim, action_dim, cap) if with_rl else None,
         MultiTaskReplayBuffer(num_tasks, obs_dim, action_dim, cap),
     )

@@ -41,6 +41,7 @@ from omegaconf import DictConfig, OmegaConf
 from pearl_fluid.config import Config, to_yaml, validate
 from pearl_fluid.envs.video import write_video
 from pearl_fluid.train import checkpoint as ckpt_io
+from pearl_fluid.train.collector import OverlappedCollector, ingest
 from pearl_fluid.train.evaluation import summarize_returns, write_task_rows
 from pearl_fluid.train.factories import init_runtime
 from pearl_fluid.train.logging import (
@@ -175,9 +176,33 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         )
     t_start = time.perf_counter()
     init_runtime(cfg, taichi=False)
-    run = TrainingRun(cfg)
-    if state is not None:
-        run.restore(state)
+    # Started first: the collector builds its run (and compiles its simulator) during phase 0.
+    collector = OverlappedCollector(cfg) if cfg.train.overlap else None
+    try:
+        run = TrainingRun(cfg)
+        if state is not None:
+            run.restore(state)
+            if collector is not None:
+                collector.load_state_dict(state["collector"])
+        return _train_loop(cfg, run_dir, run, state, collector, t_start)
+    finally:
+        if collector is not None:
+            collector.close()
+
+
+def _train_loop(
+    cfg: DictConfig,
+    run_dir: Path,
+    run: TrainingRun,
+    state: dict[str, Any] | None,
+    collector: OverlappedCollector | None,
+    t_start: float,
+) -> dict[str, Any]:
+    """Phases 0-4 and the final meta-test of a built (and possibly restored) run."""
+
+    def save() -> None:
+        run.save(run_dir, None if collector is None else collector.state_dict())
+
     c, tr = run.counters, cfg.train
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(to_yaml(cfg))
@@ -216,7 +241,9 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                     **ae_metrics,
                 }
             )
-            run.save(run_dir)
+            save()
+        if collector is not None:
+            collector.start(run.adapter.state_dict())
         dropped_warned = 0
         last_saved = c.iteration  # resumed runs start from a checkpoint; fresh ones from phase 0
         for it in range(c.iteration, int(tr.num_iterations)):
@@ -225,16 +252,19 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             steps_before, grads_before = c.env_steps, c.grad_steps
             # Phase 1: collection on a sample of training tasks (distinct within an iteration).
             with _timed(timers, "collect"):
-                n_tasks, k = len(run.train_tasks), int(tr.num_tasks_sample)
-                ids = run.generator.choice(n_tasks, k, replace=k > n_tasks).tolist()
-                ids = list(dict.fromkeys(ids))  # a task drawn twice is collected once
-                for t in ids:
-                    run.enc_buffer.clear(t)
-                _, r_prior = run.collect(ids, int(tr.num_steps_prior), False, True, logger)
-                _, r_post = run.collect(ids, int(tr.num_steps_posterior), True, True, logger)
-                _, r_extra = run.collect(
-                    ids, int(tr.num_extra_rl_steps_posterior), True, False, logger
-                )
+                if collector is None:
+                    _, r_prior, r_post = run.collect_iteration(logger)
+                    collected_by = it
+                else:
+                    if not collector.in_flight:  # the run's first iteration, or a resume
+                        collector.request(run.agent.acting_state(), it)
+                    got = collector.receive()
+                    # The next iteration's data, with the weights before this iteration's
+                    # updates: collected while they run.
+                    collector.request(run.agent.acting_state(), it)
+                    ingest(run, got, logger)
+                    r_prior, r_post = got.returns_prior, got.returns_posterior
+                    collected_by = got.policy_iteration
             # Phase 2: gradient steps on meta-batches of tasks.
             with _timed(timers, "train"):
                 for _ in range(int(tr.num_train_steps_per_itr)):
@@ -257,8 +287,13 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                 "grad_steps": c.grad_steps,
                 **{k: v / n_upd for k, v in sums.items()},
                 "collect/return_prior": np.mean(r_prior) if r_prior else None,
-                "collect/return_posterior": np.mean(r_post + r_extra) if r_post + r_extra else None,
+                "collect/return_posterior": np.mean(r_post) if r_post else None,
             }
+            collect_s = timers["collect"]
+            if collector is not None:
+                # time/collect_s is then the learner's wait for the data (and their storing).
+                row["collect/policy_iteration"] = collected_by
+                row["time/collector_busy_s"] = collect_s = got.busy_s
             # Phase 3: evaluation with the meta-test protocol (isolated random state).
             if (it + 1) % tr.eval_every == 0 or it + 1 == tr.num_iterations:
                 with _timed(timers, "eval"):
@@ -299,8 +334,7 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                     **{f"time/{k}_s": v for k, v in timers.items()},
                     "time/iteration_s": total,
                     "time/total_s": c.wall_time_s,
-                    "rate/env_steps_per_s": (c.env_steps - steps_before)
-                    / max(timers["collect"], 1e-9),
+                    "rate/env_steps_per_s": (c.env_steps - steps_before) / max(collect_s, 1e-9),
                     "rate/grad_steps_per_s": (c.grad_steps - grads_before)
                     / max(timers["train"], 1e-9),
                 }
@@ -312,8 +346,10 @@ def _meta_train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             logger.advance(0, postfix)
             # Phase 4: checkpoint (atomic), so a kill loses at most the iterations since.
             if c.iteration % tr.checkpoint_every == 0 or c.iteration == tr.num_iterations:
-                run.save(run_dir)
+                save()
                 last_saved = c.iteration
+        if collector is not None:
+            collector.close()  # the collection in flight is dropped; its request is saved
         summary = _finish(run, run_dir, logger, t_start, wall_before)
     finally:
         logger.close()

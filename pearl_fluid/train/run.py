@@ -10,7 +10,7 @@ torch generator, both saved in checkpoints, which is what makes a resume exact.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -53,7 +53,9 @@ class Counters:
 class TrainingRun:
     """Everything one meta-training run holds (built by :func:`meta_train`)."""
 
-    def __init__(self, cfg: DictConfig) -> None:
+    def __init__(self, cfg: DictConfig, rl_buffer: bool = True) -> None:
+        """Build the run of ``cfg``; ``rl_buffer=False`` leaves out the RL buffer (the
+        collector process of ``train.overlap`` stores nothing but its encoder context)."""
         self.cfg = cfg
         self.family = make_family(cfg)
         self.train_tasks, self.test_tasks = sample_tasks(cfg, self.family)
@@ -65,7 +67,7 @@ class TrainingRun:
         self.action_dim = int(np.prod(self.env.single_action_space.shape))
         self.agent = make_agent(cfg, self.adapter.dim, self.action_dim)
         self.rl_buffer, self.enc_buffer = make_buffers(
-            cfg, len(self.train_tasks), self.adapter.dim, self.action_dim
+            cfg, len(self.train_tasks), self.adapter.dim, self.action_dim, with_rl=rl_buffer
         )
         self.generator = np.random.default_rng(int(cfg.seed))
         self.counters = Counters()
@@ -103,6 +105,7 @@ class TrainingRun:
         logger: RunLogger | None,
         random_actions: bool = False,
         keep_fields: bool = False,
+        sink: Callable[[int, Trajectory, bool], None] | None = None,
     ) -> tuple[list[tuple[int, Trajectory]], list[float]]:
         """Collect ``num_steps`` transitions on each task (chunks of ``num_envs`` tasks).
 
@@ -117,6 +120,9 @@ class TrainingRun:
             random_actions: uniform random actions (auto-encoder warm-up).
             keep_fields: return trajectories with their raw fields and do NOT store them
                 (the caller stores them once the auto-encoder is trained).
+            sink: called as ``sink(task, trajectory, add_to_enc_buffer)`` for each finished
+                trajectory instead of :meth:`store` (the collector process of
+                ``train.overlap`` records them for the learner).
 
         Returns:
             (kept (task id, trajectory) pairs when ``keep_fields``, returns of all trajectories).
@@ -124,6 +130,7 @@ class TrainingRun:
         if num_steps <= 0:
             return [], []
         n = self.env.num_envs
+        store = self.store if sink is None else sink
         every = int(self.cfg.train.update_post_train)
         kept: list[tuple[int, Trajectory]] = []
         returns: list[float] = []
@@ -170,12 +177,41 @@ class TrainingRun:
                     if keep_fields:
                         kept.append((ids[i], tr))
                     else:
-                        self.store(ids[i], tr, add_to_enc_buffer)
+                        store(ids[i], tr, add_to_enc_buffer)
                 n_traj += 1
                 self.counters.env_steps += steps
                 if logger is not None:
                     logger.advance(steps, {"itr": self.counters.iteration})
         return kept, returns
+
+    def collect_iteration(
+        self,
+        logger: RunLogger | None,
+        sink: Callable[[int, Trajectory, bool], None] | None = None,
+    ) -> tuple[list[int], list[float], list[float]]:
+        """Phase 1 of an iteration: draw ``num_tasks_sample`` training tasks, clear their
+        encoder buffers, then the prior, posterior and extra-RL collections.
+
+        Args:
+            logger: progress bar sink.
+            sink: see :meth:`collect` (``None`` = store into this run's buffers).
+
+        Returns:
+            (the task ids collected on, returns of the prior-z trajectories, returns of the
+            posterior-z trajectories).
+        """
+        tr = self.cfg.train
+        n_tasks, k = len(self.train_tasks), int(tr.num_tasks_sample)
+        ids = self.generator.choice(n_tasks, k, replace=k > n_tasks).tolist()
+        ids = list(dict.fromkeys(ids))  # a task drawn twice is collected once
+        for t in ids:
+            self.enc_buffer.clear(t)
+        _, r_prior = self.collect(ids, int(tr.num_steps_prior), False, True, logger, sink=sink)
+        _, r_post = self.collect(ids, int(tr.num_steps_posterior), True, True, logger, sink=sink)
+        _, r_extra = self.collect(
+            ids, int(tr.num_extra_rl_steps_posterior), True, False, logger, sink=sink
+        )
+        return ids, r_prior, r_post + r_extra
 
     def store(self, task: int, tr: Trajectory, add_to_enc_buffer: bool) -> None:
         """Add a trajectory to the RL buffer (and the encoder buffer) of ``task``."""
@@ -269,8 +305,9 @@ class TrainingRun:
         print(f"[pearl-fluid] no evaluation video: task family {name} {why}", flush=True)
 
     # ------------------------------------------------------------------------- checkpoints
-    def payload(self, full: bool) -> dict[str, Any]:
-        """Checkpoint content; ``full`` adds buffers and RNG (for resume)."""
+    def payload(self, full: bool, collector: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Checkpoint content; ``full`` adds buffers and RNG (for resume), and ``collector``
+        the state of the collector process (``train.overlap``)."""
         out: dict[str, Any] = {
             "kind": "full" if full else "agent",
             "config": to_yaml(self.cfg),
@@ -282,11 +319,14 @@ class TrainingRun:
             out["rl_buffer"] = self.rl_buffer.state_dict()
             out["enc_buffer"] = self.enc_buffer.state_dict()
             out["rng"] = ck_io.rng_state(self.generator)
+            if collector is not None:
+                out["collector"] = collector
         return out
 
-    def save(self, run_dir: Path) -> None:
-        """Write ``checkpoints/last.pt`` (full) and ``checkpoints/agent.pt`` atomically."""
-        ck_io.save_checkpoint(run_dir / "checkpoints" / ck_io.LAST, self.payload(True))
+    def save(self, run_dir: Path, collector: dict[str, Any] | None = None) -> None:
+        """Write ``checkpoints/last.pt`` (full, with ``collector`` when given) and
+        ``checkpoints/agent.pt`` atomically."""
+        ck_io.save_checkpoint(run_dir / "checkpoints" / ck_io.LAST, self.payload(True, collector))
         ck_io.save_checkpoint(run_dir / "checkpoints" / ck_io.AGENT, self.payload(False))
 
     def restore(self, state: dict[str, Any]) -> None:

@@ -197,9 +197,13 @@ meta_train(compose(sys.argv[1:]))
 """
 
 
-def test_sigkill_mid_iteration_resumes_without_loss_or_duplicates(tmp_path: Path) -> None:
+@pytest.mark.parametrize("overlap", [False, True])
+def test_sigkill_mid_iteration_resumes_without_loss_or_duplicates(
+    tmp_path: Path, overlap: bool
+) -> None:
     overrides = [
         "debug=default",
+        f"train.overlap={str(overlap).lower()}",
         "train.num_iterations=4",
         "train.checkpoint_every=2",
         "train.num_train_steps_per_itr=100",
