@@ -22,7 +22,7 @@ Parts:
 ``controllers --out DIR``
     The reference controllers (``random``, ``pd``) on the same simulators, one episode per
     simulator and repeat, into ``DIR/<group>/<controller>.json``.
-``report RUN_DIR ... [--controllers DIR] [--figures DIR] [--json FILE]``
+``report RUN_DIR ... [--controllers DIR] [--scores FILE ...] [--figures DIR] [--json FILE]``
     Per group and controller: the IQM of the normalised return (return / (11 x horizon)) of
     the last trajectory with its 95 % stratified-bootstrap interval over runs (scores averaged
     over the repeats), the same of the first trajectory (PEARL's prior z), the IQM under the
@@ -30,6 +30,11 @@ Parts:
     per-task paired differences (PEARL minus each baseline, on the same simulators). Figures:
     ``study_iqm.png`` (IQM with intervals, one panel per group) and ``study_profiles.png``
     (performance profiles); every caption states its runs, tasks and interval.
+``scores RUN_DIR ... [--controllers DIR] --out FILE``
+    Store the per-simulator scores of runs and controllers (each (repeats, tasks) array the
+    report reads) in a JSON file, one entry per run and group, replacing an entry of the same
+    name. ``report --scores FILE`` reads them back beside run directories, so a study can
+    grow over sessions whose run directories are gone, its data in the repository.
 
 Usage::
 
@@ -37,6 +42,8 @@ Usage::
     python experiments/ball_lift/study.py controllers --out outputs/study_controllers
     python experiments/ball_lift/study.py report RUNS/* --controllers outputs/study_controllers \\
         --figures docs/figures/results/study --json docs/figures/results/study/study.json
+    python experiments/ball_lift/study.py scores RUNS/pearl_s1 --out SCORES.json
+    python experiments/ball_lift/study.py report --scores SCORES.json
 """
 
 from __future__ import annotations
@@ -232,6 +239,95 @@ def load_controllers(directory: Path, groups: Sequence[str], horizon: int) -> di
     return out
 
 
+SCORE_KEYS = ("last", "first", "seed_last", "within", "exited")
+
+
+def _run_meta(run: Path) -> dict[str, Any]:
+    """What identifies a training run in a scores file: its name, algorithm, seed and budget."""
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    summary = run / "summary.json"
+    steps = json.loads(summary.read_text()).get("env_steps") if summary.exists() else None
+    return {
+        "algo": (cfg.get("algo") or {}).get("name"),
+        "seed": cfg.get("seed"),
+        "iterations": (cfg.get("train") or {}).get("num_iterations"),
+        "env_steps": steps,
+    }
+
+
+def save_scores(
+    path: Path, data: Mapping[str, Mapping[str, list]], names: Mapping[int, str], meta: Mapping
+) -> int:
+    """Merge every (group, controller, run) of ``data`` into the scores file at ``path``.
+
+    Args:
+        path: the JSON file (created if missing).
+        data: as :func:`load_runs` returns.
+        names: ``id(run entry) -> name`` of each run entry (a run dir's name, or
+            ``<controller>_r<repeat>`` for a reference controller).
+        meta: ``name -> dict`` stored with the entry (algorithm, seed, budget).
+
+    Returns:
+        The number of entries written.
+    """
+    entries = json.loads(path.read_text())["entries"] if path.exists() else []
+    new = []
+    for group, ctrls in data.items():
+        for controller, runs in ctrls.items():
+            for run in runs:
+                name = names[id(run)]
+                new.append(
+                    {
+                        "group": group,
+                        "controller": controller,
+                        "name": name,
+                        **dict(meta.get(name, {})),
+                        "scores": {k: np.asarray(run[k]).tolist() for k in SCORE_KEYS},
+                    }
+                )
+    replaced = {(e["group"], e["name"]) for e in new}
+    kept = [e for e in entries if (e["group"], e["name"]) not in replaced]
+    write_json(path, {"entries": kept + new})
+    return len(new)
+
+
+def load_scores(paths: Sequence[Path], groups: Sequence[str]) -> dict[str, dict[str, list]]:
+    """The entries of scores files in the layout of :func:`load_runs`."""
+    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    for path in paths:
+        for e in json.loads(Path(path).read_text())["entries"]:
+            if e["group"] in groups:
+                arrays = {k: np.asarray(e["scores"][k], dtype=float) for k in SCORE_KEYS}
+                out[e["group"]][e["controller"]].append(arrays)
+    return out
+
+
+def run_scores(args: argparse.Namespace) -> None:
+    runs = [Path(r) for r in args.runs]
+    data: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    names: dict[int, str] = {}
+    meta: dict[str, dict[str, Any]] = {}
+    for run in runs:
+        for group, ctrls in load_runs([run], args.groups).items():
+            for controller, entries in ctrls.items():
+                for entry in entries:
+                    names[id(entry)] = run.name
+                    data[group][controller].append(entry)
+        meta[run.name] = _run_meta(run)
+    if args.controllers:
+        loaded = load_controllers(Path(args.controllers), args.groups, args.horizon)
+        for group, ctrls in loaded.items():
+            for controller, entries in ctrls.items():
+                for r, entry in enumerate(entries):
+                    names[id(entry)] = f"{controller}_r{r}"
+                    meta[f"{controller}_r{r}"] = {"algo": controller, "repeat": r}
+                    data[group][controller].append(entry)
+    if not names:
+        raise SystemExit("no study results found (run the meta-test part first)")
+    n = save_scores(Path(args.out), data, names, meta)
+    print(f"[study] {n} entries written to {args.out}")
+
+
 def score_matrix(runs: list[dict[str, np.ndarray]], key: str) -> np.ndarray:
     """(runs, tasks): each run's score per task, averaged over its repeats."""
     return np.stack([r[key].mean(axis=0) for r in runs])
@@ -338,6 +434,9 @@ def plot(data: Mapping[str, Mapping[str, list]], report: Mapping[str, Any], out:
 def run_report(args: argparse.Namespace) -> None:
     runs = [Path(r) for r in args.runs]
     data = load_runs(runs, args.groups)
+    for group, ctrls in load_scores([Path(p) for p in args.scores or []], args.groups).items():
+        for controller, entries in ctrls.items():
+            data[group][controller].extend(entries)
     if args.controllers:
         for group, ctrls in load_controllers(
             Path(args.controllers), args.groups, args.horizon
@@ -350,12 +449,15 @@ def run_report(args: argparse.Namespace) -> None:
     if args.figures:
         plot(data, report, Path(args.figures))
     if args.json:
-        write_json(args.json, {"groups": report, "runs": [r.name for r in runs]})
+        write_json(
+            args.json,
+            {"groups": report, "runs": [r.name for r in runs], "scores": args.scores or []},
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("part", choices=("meta-test", "controllers", "report"))
+    p.add_argument("part", choices=("meta-test", "controllers", "report", "scores"))
     p.add_argument("runs", nargs="*", help="training run directories")
     p.add_argument("--groups", nargs="+", default=list(GROUPS), choices=list(GROUPS))
     p.add_argument("--tasks", type=int, default=16, help="simulators per group")
@@ -363,21 +465,30 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--episodes", type=int, default=3, help="K trajectories per simulator")
     p.add_argument("--horizon", type=int, default=250, help="steps per episode (controllers)")
     p.add_argument("--batch", type=int, default=4, help="controllers: envs per solver")
-    p.add_argument("--out", help="controllers: output directory")
+    p.add_argument("--out", help="controllers: output directory; scores: the scores file")
     p.add_argument("--controllers", help="report: the controllers part's output directory")
     p.add_argument("--figures", help="report: directory of the figures")
     p.add_argument("--json", help="report: write every number here")
+    p.add_argument("--scores", nargs="+", help="report: scores files to read beside the runs")
     args = p.parse_args(argv)
     for name in ("tasks", "repeats", "episodes", "horizon", "batch"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be >= 1")
-    if args.part in ("meta-test", "report") and not args.runs and not args.controllers:
+    if args.part == "report" and not (args.runs or args.controllers or args.scores):
+        p.error("report needs run directories, --controllers or --scores")
+    if args.part in ("meta-test", "scores") and not args.runs and not args.controllers:
         p.error(f"{args.part} needs run directories")
+    if args.part == "scores" and not args.out:
+        p.error("scores needs --out (the scores file)")
     if args.part == "controllers" and not args.out:
         p.error("controllers needs --out")
-    {"meta-test": run_meta_tests, "controllers": run_controllers, "report": run_report}[args.part](
-        args
-    )
+    parts = {
+        "meta-test": run_meta_tests,
+        "controllers": run_controllers,
+        "report": run_report,
+        "scores": run_scores,
+    }
+    parts[args.part](args)
 
 
 if __name__ == "__main__":

@@ -76,3 +76,30 @@ def test_controllers_on_other_task_counts_are_refused(study, tmp_path) -> None:
     b = _fake_run(tmp_path, "b", "sac", np.ones((1, 2)))
     with pytest.raises(SystemExit, match="different task counts"):
         study.summarize(study.load_runs([a, b], ["inside"]), reps=50)
+
+
+def test_scores_files_carry_a_study_across_lost_run_directories(study, tmp_path) -> None:
+    runs = [
+        _fake_run(tmp_path, f"pearl_s{s}", "pearl", np.array([[55.0, 88.0, 33.0]] * 2) + s)
+        for s in range(2)
+    ]
+    runs.append(_fake_run(tmp_path, "sac_s0", "sac", np.array([[11.0, 22.0, 33.0]])))
+    scores = tmp_path / "scores.json"
+    study.main(["scores", *map(str, runs[:2]), "--out", str(scores)])
+    study.main(["scores", str(runs[2]), "--out", str(scores)])  # a later session adds a run
+    study.main(["scores", str(runs[0]), "--out", str(scores)])  # and rewrites one: replaced
+    entries = json.loads(scores.read_text())["entries"]
+    assert sorted(e["name"] for e in entries) == ["pearl_s0", "pearl_s1", "sac_s0"]
+    from_dirs = study.summarize(study.load_runs(runs, ["inside"]), reps=200)
+    from_file = study.summarize(study.load_scores([scores], ["inside"]), reps=200)
+    for c in ("pearl", "sac"):
+        mine, theirs = from_file["inside"]["controllers"][c], from_dirs["inside"]["controllers"][c]
+        assert mine["runs"] == theirs["runs"]
+        for key in ("last", "first", "seed_last"):
+            assert mine[key][0] == pytest.approx(theirs[key][0])  # the IQM itself
+        assert (mine["within"], mine["exited"]) == pytest.approx(
+            (theirs["within"], theirs["exited"])
+        )
+    out = tmp_path / "report.json"
+    study.main(["report", "--scores", str(scores), "--json", str(out)])
+    assert json.loads(out.read_text())["groups"]["inside"]["controllers"]["pearl"]["runs"] == 2
