@@ -133,6 +133,7 @@ class BallLift3DSim(BallLiftSim):
             tube=tube,
             target_height=self.target[e],
             hud=hud,
+            floor_height=self.ball_floor,
             width_px=self.config.render_width,
             # Open sides stay undrawn, so a viewer sees water and ball leave through them.
             walls=[side for side in cfg.sides if cfg.boundary.get(side, "wall") != "open"],

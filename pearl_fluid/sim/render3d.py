@@ -13,9 +13,10 @@ just fits the field of view, and the frame is zoomed so that the box fills it wi
 
 The layers, back to front:
 
-- the box, cached per camera, frame size, walls and target height: the background, the wall
-  faces that turn their back to the camera as translucent panels with a metric grid (they
-  stand behind everything), and the edges of the far faces;
+- the box, cached per camera, frame size, walls, target and net height: the background, the
+  wall faces that turn their back to the camera as translucent panels with a metric grid (they
+  stand behind everything), the edges of the far faces, and the net (a dotted grey loop round
+  the box at its height with a dotted mesh across, as the 2D renderer's dotted line);
 - the particles, splatted as screen-space discs of radius ``0.75 * particle_spacing`` into a
   depth buffer (z-buffer) shared with the ball and the tube. Each disc is a sphere impostor:
   its depth bulges towards the camera, so the nearest surface wins pixel by pixel. The
@@ -202,6 +203,7 @@ def render_scene_3d(
     tube: Mapping[str, Any] | None = None,
     target_height: float | None = None,
     hud: Sequence[str] = (),
+    floor_height: float | None = None,
     width_px: int = 640,
     height_px: int | None = None,
     camera: Camera | str = "perspective",
@@ -225,6 +227,8 @@ def render_scene_3d(
         target_height: height in m of the dashed target loop round the box (and of the ring
             round the ball's vertical), or None.
         hud: text lines printed at the top-left.
+        floor_height: height in m of the net that catches the ball (a dotted grey loop round
+            the box with a mesh across it), or None.
         width_px: frame width in pixels, >= 16.
         height_px: frame height in pixels, >= 16; None = three quarters of the width.
         camera: a ``Camera`` or the name of one of ``VIEWS``.
@@ -256,8 +260,12 @@ def render_scene_3d(
     line_px = max(1.2, W / 400)
     if target_height is not None:
         target_height = float(_vector("target_height", [target_height], 1)[0])
-    base, near_idx, near_a, near_rgb = _box_layers(view, tuple(sorted(set(walls))),
-                                                   target_height, line_px)  # fmt: skip
+    if floor_height is not None:
+        floor_height = float(_vector("floor_height", [floor_height], 1)[0])
+    sides = tuple(sorted(set(walls)))
+    base, near_idx, near_a, near_rgb = _box_layers(
+        view, sides, target_height, line_px, floor_height
+    )
     # The frame is a Canvas's image, so that the 2D renderer's text helper prints the HUD.
     canvas = Canvas((float(W), float(H)), W)
     canvas.img[:] = base

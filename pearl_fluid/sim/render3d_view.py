@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .render import BACKGROUND, TARGET, WALL
+from .render import BACKGROUND, NET, TARGET, WALL
 
 SIDES = ("left", "right", "bottom", "top", "front", "back")
 # Side -> (axis, 0 for the face at coordinate 0, 1 for the face at the domain's length).
@@ -256,13 +256,18 @@ def _nice_step(length: float) -> float:
 
 @functools.lru_cache(maxsize=16)
 def _box_layers(
-    view: _View, walls: tuple[str, ...], target_height: float | None, line_px: float
+    view: _View,
+    walls: tuple[str, ...],
+    target_height: float | None,
+    line_px: float,
+    floor_height: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The box's two cached layers.
 
     Returns:
-        base: (H, W, 3) uint8, the background with the far wall panels, far edges and the far
-            half of the target outline, over which the scene is drawn;
+        base: (H, W, 3) uint8, the background with the far wall panels, far edges, the far
+            half of the target outline and the net (a dotted grey loop round the box at
+            ``floor_height`` with a dotted mesh across it), over which the scene is drawn;
         idx, alpha, premul: the near layer as its covered pixels only, (M,) flat indices,
             (M, 1) coverage and (M, 3) premultiplied colour, composited over the scene.
     """
@@ -339,6 +344,28 @@ def _box_layers(
                     part = scaled(_segment_alpha((H, W), a, b, 0.75 * line_px, dash), 0.8)
                     colour = OPEN_EDGE
                 over(near if any(faces[s][1] for s in sides) else far, part, colour)
+    if floor_height is not None and 0.0 <= floor_height <= L[1]:
+        # The net: behind everything drawn later (water passes through it, the ball rests on
+        # it), its loop as the 2D renderer's dotted line and a mesh at the grid's step.
+        dots = (1.2 * line_px, 2.4 * line_px)
+        for side in ("left", "right", "front", "back"):
+            axis, hi = FACES[side]
+            other = 2 - axis
+            p0 = np.zeros(3)
+            p0[axis], p0[1] = hi * L[axis], floor_height
+            p1 = p0.copy()
+            p1[other] = L[other]
+            part = _segment_alpha((H, W), to_px(p0), to_px(p1), line_px, dots)
+            over(far, scaled(part, 0.9), NET)
+        for axis in (0, 2):
+            other = 2 - axis
+            for u in np.arange(step, float(L[axis]) - 1e-9, step):
+                p0 = np.zeros(3)
+                p0[axis], p0[1] = u, floor_height
+                p1 = p0.copy()
+                p1[other] = L[other]
+                part = _segment_alpha((H, W), to_px(p0), to_px(p1), 0.75 * line_px, dots)
+                over(far, scaled(part, 0.45), NET)
     if target_height is not None and 0.0 <= target_height <= L[1]:
         # The dashed loop round the four vertical faces at the target height.
         for side in ("left", "right", "front", "back"):

@@ -166,6 +166,27 @@ def test_target_outline_tube_and_hud() -> None:
     assert (img[4:30, 4:90] == HUD).all(-1).sum() > 30
 
 
+def test_the_net_is_a_grey_plane_at_its_height_behind_the_scene() -> None:
+    frame = {"width_px": 320, "height_px": 240}
+    bare = render_scene_3d(DOMAIN, None, **frame)
+    netted = render_scene_3d(DOMAIN, None, floor_height=0.15, **frame)
+    changed = (netted != bare).any(-1)
+    assert changed.sum() > 100
+    rgb = netted[changed].astype(int)
+    assert (rgb.max(-1) - rgb.min(-1) <= 40).all()  # greys only
+    # Every changed pixel lies inside the band the net's four corners span on the screen.
+    plane = project_points(DOMAIN, [(i, 0.15, k) for i in (0, 1) for k in (0, 1)], **frame)
+    rows = np.nonzero(changed)[0]
+    assert rows.min() >= plane[:, 1].min() - 3 and rows.max() <= plane[:, 1].max() + 3
+    # A ball resting on the net is drawn over it.
+    ball = {"pos": (0.5, 0.15, 0.5), "radius": 0.05}
+    with_ball = render_scene_3d(DOMAIN, None, ball=ball, floor_height=0.15, **frame)
+    c, r, _ = project_points(DOMAIN, [ball["pos"]], **frame)[0]
+    np.testing.assert_array_equal(
+        with_ball[int(r), int(c)], render_scene_3d(DOMAIN, None, ball=ball, **frame)[int(r), int(c)]
+    )
+
+
 def test_speed_style_and_jelly_colours() -> None:
     slow = block((0.1, 0.0, 0.4), (0.3, 0.2, 0.6))
     fast = block((0.7, 0.0, 0.4), (0.9, 0.2, 0.6))
@@ -234,6 +255,7 @@ def test_every_view_tolerates_particles_outside_the_frame(view) -> None:
     ({"camera": Camera(distance=0.3)}, "camera.distance"),
     ({"particle_spacing": 0.0}, "particle_spacing"),
     ({"speed_scale": -1.0}, "speed_scale"),
+    ({"floor_height": float("nan")}, "floor_height"),
 ])  # fmt: skip
 def test_bad_input_raises_naming_the_argument(kwargs, match) -> None:
     args = {"domain": DOMAIN, "particles": None, **SMALL, **kwargs}
