@@ -31,4 +31,5 @@ FLAG_NONFINITE = 1  # a particle or the ball left the finite numbers
 FLAG_CFL = 2  # a particle moved more than one cell in one substep (the state is not trustworthy)
 
 OPEN, WALL, STICKY, BOUNCE = 0, 1, 2, 3
-SKIN = 0.3  # ball skin in particle spacings (see Stages.__init__)
+SKIN = 0.3  # ball skin of a 2D disc, in particle spacings (see Stages.__init__)
+SKIN_3D = 1.25  # ball skin of a 3D sphere, in particle spacings (docs/sim.md, "Skin")

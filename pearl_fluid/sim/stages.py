@@ -43,6 +43,7 @@ from .layout import (
     P_JMU,
     P_VISC,
     SKIN,
+    SKIN_3D,
     STICKY,
     WALL,
 )
@@ -89,8 +90,12 @@ class Stages(Bodies):
         # that touch the ball at R let the fluid overlap it and buoyancy fall short (-16 % at
         # R = 4 dx). Contacts count, and particles are kept, out to R + skin; 0.3 spacing is
         # calibrated on fixed submerged balls (docs/sim.md, "Skin"); the geometric argument
-        # alone would say 0.5 spacing, which overshoots by 5-20 %.
-        self.skin = SKIN * self.spacing
+        # alone would say 0.5 spacing, which overshoots by 5-20 %. The coupling's loss is a
+        # surface effect, larger on a sphere (surface / volume 3 / R, a disc's 2 / R): with
+        # the disc's skin a fixed sphere feels 0.69-0.83 of Archimedes at R = 3-4 dx, so 3D
+        # has its own skin, 1.25 spacings, calibrated the same way on fixed spheres
+        # (docs/sim_validation.md, F6).
+        self.skin = (SKIN if D == 2 else SKIN_3D) * self.spacing
         self.n_prm = N_PRM if D == 2 else N_PRM_3D
         f32, i32 = ti.f32, ti.i32
         vec = ti.Vector.field
