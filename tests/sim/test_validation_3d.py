@@ -37,11 +37,6 @@ checks_3d = validation_module("checks_3d")
 scene_3d = validation_module("scene_3d")
 scene_3d_flow = validation_module("scene_3d_flow")
 RHO, G = reference.RHO_WATER, 9.81
-# The known deficit of the 3D sphere coupling (docs/sim_validation.md, finding F6): a fixed
-# sphere feels ~0.7 of Archimedes' force at R = 3 dx. The law's test is a strict xfail, so it
-# reports when the coupling is mended; test_sphere_coupling_carries_most_of_the_buoyancy
-# keeps guarding what works.
-F6 = "F6: the 3D sphere coupling carries ~0.7 of Archimedes' force at R = 3 dx"
 
 
 def _lattice3(lo, hi, s):
@@ -193,24 +188,21 @@ def test_spheres_start_at_their_archimedes_depth(tank):
     np.testing.assert_allclose(f, tank.ratios, atol=1e-9)
 
 
-def test_sphere_coupling_carries_most_of_the_buoyancy(tank):
-    # what holds despite F6: the fluid pushes every fixed sphere up with at least 0.6 of
-    # Archimedes and never more than the law's band allows, no sideways force, and free
-    # spheres float, deeper the denser they are
-    assert np.all(tank.fixed_force > 0.6), tank.fixed_force
-    assert np.all(tank.fixed_force < 1.0 + reference.FIXED_BALL_TOL), tank.fixed_force
+def test_sphere_coupling_pushes_up_only(tank):
+    # no sideways force on a fixed sphere in still water, and free spheres float, deeper the
+    # denser they are
     assert np.all(tank.fixed_side_force < 0.02), tank.fixed_side_force
     assert np.all(np.diff(tank.fractions) > 0) and np.all(tank.fractions < 1.0)
 
 
-@pytest.mark.xfail(strict=True, reason=F6)
 def test_fixed_sphere_feels_archimedes_force(tank):
+    # the 2D band; with the disc's skin (0.3 spacings) a sphere felt 0.70 / 0.75 of it here
+    # (docs/sim_validation.md, F6), with the sphere's own skin (layout.SKIN_3D) 0.93 / 0.99
     np.testing.assert_allclose(tank.fixed_force, 1.0, atol=reference.FIXED_BALL_TOL)
 
 
 def test_floating_spheres_stay_at_their_density_ratio(tank):
-    # started at their Archimedes depth they stay within the band and nearly still (they sink
-    # at a few mm/s toward the deeper equilibrium F6 implies: docs, 3D Archimedes)
+    # started at their Archimedes depth they stay within the band and nearly still
     assert np.all(tank.ball_speed < 0.02), tank.ball_speed
     tol = reference.archimedes_tol_3d(tank.radius / tank.dx)
     np.testing.assert_allclose(tank.fractions, tank.ratios, atol=tol)
