@@ -35,6 +35,7 @@ class Tank:
         mean_j: time-averaged mean J of the still tank (-).
         ratios: (M,) density ratios of the floating balls.
         fractions: (M,) time-averaged submerged area fractions.
+        release_y: (M,) the floating balls' starting (Archimedes) centre heights, m.
         fixed_centres: (Q,) centre heights of the fixed balls, m.
         fixed_force: (Q,) their time-averaged vertical fluid force over Archimedes' rho g A_sub
             (A_sub from the measured level) (-).
@@ -54,6 +55,7 @@ class Tank:
     mean_j: float
     ratios: np.ndarray
     fractions: np.ndarray
+    release_y: np.ndarray
     fixed_centres: np.ndarray
     fixed_force: np.ndarray
     ball_speed: np.ndarray
@@ -131,9 +133,10 @@ def run_tank(
     )
     solver.add_fluid_rect((0.0, 0.0), (width, depth), env=0)
     xb = 0.5 * width
-    centres = [depth - radius + 2.0 * radius * equilibrium_depth_fraction(r) for r in ratios]
+    # centre = surface + R - submerged depth (the depth fraction h / 2R of Archimedes)
+    release = [depth + radius - 2.0 * radius * equilibrium_depth_fraction(r) for r in ratios]
     fixed_centres = [depth + radius - 2.0 * radius * f for f in fixed_submersion]
-    for k, yb in enumerate(centres + fixed_centres, start=1):
+    for k, yb in enumerate(release + fixed_centres, start=1):
         _fill_around_disc(solver, k, width, depth, (xb, yb), radius)
         if k <= n_free:
             solver.add_ball((xb, yb), radius, ratios[k - 1] * RHO_WATER, env=k)
@@ -199,6 +202,7 @@ def run_tank(
         float(np.mean(js)),
         np.array(ratios),
         np.mean(np.array(fracs), axis=0),
+        np.array(release),
         np.array(fixed_centres),
         np.mean(np.array(fixed), axis=0),
         np.mean(np.array(speeds), axis=0),

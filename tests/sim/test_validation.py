@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 checks = validation_module("checks")
+metrics = validation_module("metrics")
 reference = validation_module("reference")
 scene_dam = validation_module("scene_dam")
 scene_jet = validation_module("scene_jet")
@@ -75,6 +76,12 @@ def test_still_tank_compression_is_what_the_eos_predicts(tank):
 def test_fixed_ball_feels_archimedes_force(tank):
     assert tank.radius / tank.dx == pytest.approx(4.0)
     np.testing.assert_allclose(tank.fixed_force, 1.0, atol=reference.FIXED_BALL_TOL)
+
+
+def test_floating_balls_start_at_their_archimedes_depth(tank):
+    # the segment below the surface is the density ratio's (the centre is depth + R - h)
+    f = [metrics.submerged_fraction(y, tank.radius, tank.depth) for y in tank.release_y]
+    np.testing.assert_allclose(f, tank.ratios, atol=1e-9)
 
 
 def test_floating_balls_settle_at_their_density_ratio(tank):
