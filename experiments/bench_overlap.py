@@ -48,7 +48,15 @@ STEADY = [
     "meta_test.num_tasks=1",
     "meta_test.num_episodes=1",
 ]
-RUN = "import sys\nfrom pearl_fluid.config import compose\nfrom pearl_fluid.train.meta_train import meta_train\nmeta_train(compose(sys.argv[1:]))\n"  # noqa: E501
+# As pearl-fluid-train does: the runtime (seeds, threads, Taichi) first, then the run.
+RUN = """import sys
+from pearl_fluid.config import compose
+from pearl_fluid.train.factories import init_runtime
+from pearl_fluid.train.meta_train import meta_train
+cfg = compose(sys.argv[1:])
+init_runtime(cfg)
+meta_train(cfg)
+"""
 
 
 def run_once(overlap: bool, iterations: int, extra: list[str], out: Path) -> dict[str, float]:
