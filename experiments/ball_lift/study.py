@@ -54,6 +54,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -287,7 +288,11 @@ def save_scores(
                 )
     replaced = {(e["group"], e["name"]) for e in new}
     kept = [e for e in entries if (e["group"], e["name"]) not in replaced]
-    write_json(path, {"entries": kept + new})
+    # One entry per line: a later session's additions show as added lines in a diff.
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
+    lines = ",\n".join(json.dumps(e, default=float) for e in kept + new)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f'{{"written_utc": "{stamp}", "entries": [\n{lines}\n]}}\n')
     return len(new)
 
 
