@@ -288,7 +288,7 @@ def save_scores(
                 )
     replaced = {(e["group"], e["name"]) for e in new}
     kept = [e for e in entries if (e["group"], e["name"]) not in replaced]
-    # One entry per line: a later session's additions show as added lines in a diff.
+    # One entry per line, so that adding or replacing a run changes only its own lines.
     stamp = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
     lines = ",\n".join(json.dumps(e, default=float) for e in kept + new)
     path.parent.mkdir(parents=True, exist_ok=True)

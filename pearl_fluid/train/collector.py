@@ -108,7 +108,6 @@ class OverlappedCollector:
     """
 
     def __init__(self, cfg: DictConfig) -> None:
-        self.cfg = cfg
         # A fresh interpreter on ``python -m`` rather than multiprocessing's spawn, which
         # re-imports the caller's main script (and would rerun a script without a main guard).
         mine, theirs = socket.socketpair()

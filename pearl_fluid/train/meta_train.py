@@ -254,17 +254,16 @@ def _train_loop(
             with _timed(timers, "collect"):
                 if collector is None:
                     _, r_prior, r_post = run.collect_iteration(logger)
-                    collected_by = it
                 else:
+                    # The weights before this iteration's updates act for the next
+                    # iteration's data, collected while the updates run.
+                    weights = run.agent.acting_state()
                     if not collector.in_flight:  # the run's first iteration, or a resume
-                        collector.request(run.agent.acting_state(), it)
+                        collector.request(weights, it)
                     got = collector.receive()
-                    # The next iteration's data, with the weights before this iteration's
-                    # updates: collected while they run.
-                    collector.request(run.agent.acting_state(), it)
+                    collector.request(weights, it)
                     ingest(run, got, logger)
                     r_prior, r_post = got.returns_prior, got.returns_posterior
-                    collected_by = got.policy_iteration
             # Phase 2: gradient steps on meta-batches of tasks.
             with _timed(timers, "train"):
                 for _ in range(int(tr.num_train_steps_per_itr)):
@@ -292,7 +291,7 @@ def _train_loop(
             collect_s = timers["collect"]
             if collector is not None:
                 # time/collect_s is then the learner's wait for the data (and their storing).
-                row["collect/policy_iteration"] = collected_by
+                row["collect/policy_iteration"] = got.policy_iteration
                 row["time/collector_busy_s"] = collect_s = got.busy_s
             # Phase 3: evaluation with the meta-test protocol (isolated random state).
             if (it + 1) % tr.eval_every == 0 or it + 1 == tr.num_iterations:
