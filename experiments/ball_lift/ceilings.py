@@ -46,7 +46,15 @@ HERE = str(Path(__file__).resolve().parent)
 if HERE not in sys.path:  # common.py sits next to this file
     sys.path.insert(0, HERE)
 
-from common import BAND, init_taichi, machine, make_family, task_sets, write_json  # noqa: E402
+from common import (  # noqa: E402
+    BAND,
+    MPC_SETTINGS,
+    init_taichi,
+    machine,
+    make_family,
+    task_sets,
+    write_json,
+)
 
 BASELINES = ("random", "constant", "pd")
 MPC_PARTS = {"mpc_fair": "fair", "mpc_oracle": "oracle"}
@@ -294,13 +302,17 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=100, help="reset seed of task 0")
     p.add_argument("--steps", type=int, default=250)
     p.add_argument("--band", type=float, default=BAND)
-    p.add_argument("--horizon", type=int, default=12, help="MPC: planned steps")
-    p.add_argument("--candidates", type=int, default=7, help="MPC oracle: sequences per round")
-    p.add_argument("--fair-candidates", type=int, default=4, help="MPC fair: sequences per round")
-    p.add_argument("--draws", type=int, default=2, help="MPC fair: turbulence draws")
-    p.add_argument("--rounds", type=int, default=1, help="MPC: CEM rounds")
-    p.add_argument("--elites", type=int, default=2, help="MPC: CEM elites")
-    p.add_argument("--hold", type=int, default=1, help="MPC: steps each perturbation is held")
+    oracle, fair = MPC_SETTINGS["oracle"], MPC_SETTINGS["fair"]
+    p.add_argument("--horizon", type=int, default=oracle["horizon"], help="MPC: planned steps")
+    p.add_argument("--candidates", type=int, default=oracle["candidates"],
+                   help="MPC oracle: sequences per round")  # fmt: skip
+    p.add_argument("--fair-candidates", type=int, default=fair["candidates"],
+                   help="MPC fair: sequences per round")  # fmt: skip
+    p.add_argument("--draws", type=int, default=fair["draws"], help="MPC fair: turbulence draws")
+    p.add_argument("--rounds", type=int, default=oracle["rounds"], help="MPC: CEM rounds")
+    p.add_argument("--elites", type=int, default=oracle["elites"], help="MPC: CEM elites")
+    p.add_argument("--hold", type=int, default=oracle["hold"],
+                   help="MPC: steps each perturbation is held")  # fmt: skip
     p.add_argument("--video", action="store_true", help="MPC: MP4 of train task 0")
     p.add_argument(
         "--tasks", type=int, nargs="+", default=None, help="MPC: these task indices, in order"

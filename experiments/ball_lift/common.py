@@ -22,6 +22,15 @@ import numpy as np
 #: The evaluation band: fraction of time the ball centre is within this of the target (m).
 BAND = 0.05  # m, one ball radius (0.04 - 0.06 m in the default ranges)
 
+#: The MPC ceilings' settings (``pearl_fluid.envs.mpc.MPCConfig`` fields), shared by
+#: ``ceilings.py`` and the study's MPC rows so that both measure the same planner. Per mode:
+#: the oracle scores 7 sequences; the fair planner 4, each over 2 turbulence draws (8 clones,
+#: about the oracle's cost).
+MPC_SETTINGS: dict[str, dict[str, Any]] = {
+    "oracle": {"horizon": 12, "candidates": 7, "draws": 1, "rounds": 1, "elites": 2, "hold": 1},
+    "fair": {"horizon": 12, "candidates": 4, "draws": 2, "rounds": 1, "elites": 2, "hold": 1},
+}
+
 
 def init_taichi(arch: str = "cpu", threads: int = 1) -> None:
     """Initialise Taichi once (CPU: ``threads`` worker threads; 1 = bitwise reproducible).

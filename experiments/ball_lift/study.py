@@ -19,15 +19,18 @@ Parts:
     evaluation seed r (its reset seeds and z draws) into ``RUN_DIR/study/<group>/r<r>/``: K =
     ``--episodes`` trajectories per simulator. A finished repeat is skipped, so an interrupted
     part resumes where it stopped.
-``controllers --out DIR``
-    The reference controllers (``random``, ``pd``) on the same simulators, one episode per
-    simulator and repeat, into ``DIR/<group>/<controller>.json``.
+``controllers --out DIR [--only NAME ...]``
+    The reference controllers on the same simulators, one episode per simulator and repeat,
+    into ``DIR/<group>/<controller>.json`` (``study_controllers.py``): ``random`` and ``pd``
+    by default; ``mpc_oracle`` and ``mpc_fair`` (the ceilings table's planners, minutes per
+    episode) when named, resuming at the next episode after an interruption.
 ``report RUN_DIR ... [--controllers DIR] [--scores FILE ...] [--figures DIR] [--json FILE]``
     Per group and controller: the IQM of the normalised return (return / (11 x horizon)) of
     the last trajectory with its 95 % stratified-bootstrap interval over runs (scores averaged
     over the repeats), the same of the first trajectory (PEARL's prior z), the IQM under the
     seed's reward, the mean share of steps within 5 cm of the target, the ball-exit rate, and
-    per-task paired differences (PEARL minus each baseline, on the same simulators). Figures:
+    per-task paired differences (PEARL minus each baseline, on the same simulators), and,
+    where an MPC row is there, each controller's IQM as a fraction of the MPC's. Figures:
     ``study_iqm.png`` (IQM with intervals, one panel per group) and ``study_profiles.png``
     (performance profiles); every caption states its runs, tasks and interval.
 ``scores RUN_DIR ... [--controllers DIR] --out FILE``
@@ -65,7 +68,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from experiments.ball_lift import stats
+from experiments.ball_lift import stats, study_controllers
 from experiments.ball_lift.common import write_json
 
 #: Per group: (split, task seed, family parameters merged over the run's ``task.params``).
@@ -77,7 +80,6 @@ GROUPS: dict[str, tuple[str, int, dict[str, Any]]] = {
 }
 #: The reward's bound per step, w_c + w_v (BallLiftConfig defaults).
 MAX_REWARD_PER_STEP = 11.0
-CONTROLLERS = ("random", "pd")
 
 
 def _overrides(prefix: str, params: Mapping[str, Any]) -> list[str]:
@@ -135,49 +137,7 @@ def run_meta_tests(args: argparse.Namespace) -> None:
 
 
 def run_controllers(args: argparse.Namespace) -> None:
-    from experiments.ball_lift.common import init_taichi, make_family
-    from pearl_fluid.envs.controllers import CONTROLLERS as MAKERS
-    from pearl_fluid.envs.episodes import run_vector_episodes
-
-    init_taichi("cpu", threads=1)
-    out_dir = Path(args.out)
-    for group in args.groups:
-        split, task_seed, params = GROUPS[group]
-        family = make_family(args.horizon, **params)
-        tasks = family.sample(args.tasks, split, task_seed)
-        # One batched env per group, its tasks switched per chunk (no recompilation).
-        venv = family.make_vector_env(tasks[: args.batch])
-        width = venv.num_envs
-        for name in CONTROLLERS:
-            path = out_dir / group / f"{name}.json"
-            if path.exists():
-                continue
-            rows = []  # (repeat, task) episodes
-            for r in range(args.repeats):
-                for start in range(0, len(tasks), width):
-                    chunk = tasks[start : start + width]
-                    for i, task in enumerate(chunk + [chunk[-1]] * (width - len(chunk))):
-                        venv.set_task(i, task)
-                    # The random controller restarts from each episode's reset seed; the PD
-                    # controller reads env i of the batch.
-                    options = [{"index": i} if name == "pd" else {} for i in range(width)]
-                    ctrls = [MAKERS[name](env=venv, **o) for o in options]
-                    seeds = [100 * r + start + i for i in range(width)]
-                    eps = run_vector_episodes(ctrls, venv, seeds)[: len(chunk)]
-                    rows += [_episode_row(ep) for ep in eps]
-            write_json(path, {"controller": name, "group": group, "repeats": args.repeats,
-                              "tasks": [t.as_dict() for t in tasks], "episodes": rows})  # fmt: skip
-            print(f"[study] {group}/{name}: {len(rows)} episodes", flush=True)
-        venv.close()
-
-
-def _episode_row(ep: Mapping[str, Any]) -> dict[str, Any]:
-    return {
-        "return": ep["return"],
-        "length": len(ep["rewards"]),
-        "exited": ep["ball_left_box"],
-        "metrics": dict(ep["metrics"]),
-    }
+    study_controllers.run_controllers(args, GROUPS)
 
 
 def _horizon(run: Path) -> int:
@@ -217,27 +177,7 @@ def load_runs(runs: Sequence[Path], groups: Sequence[str]) -> dict[str, dict[str
 
 def load_controllers(directory: Path, groups: Sequence[str], horizon: int) -> dict:
     """Same layout as ``load_runs``: one 'run' per repeat of each reference controller."""
-    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    cap = MAX_REWARD_PER_STEP * horizon
-    for group in groups:
-        for path in sorted((directory / group).glob("*.json")):
-            data = json.loads(path.read_text())
-            n_tasks = len(data["tasks"])
-            eps = np.array(data["episodes"], dtype=object).reshape(data["repeats"], n_tasks)
-            for rep in eps:
-                ret = np.array([[e["return"] for e in rep]]) / cap
-                out[group][data["controller"]].append(
-                    {
-                        "last": ret,
-                        "first": ret,
-                        "seed_last": np.array([[e["metrics"]["reward_seed"] for e in rep]]) / cap,
-                        "within": np.array(
-                            [[e["metrics"]["within_5cm"] / max(e["length"], 1) for e in rep]]
-                        ),
-                        "exited": np.array([[float(e["exited"]) for e in rep]]),
-                    }
-                )
-    return out
+    return study_controllers.load_controllers(directory, groups, MAX_REWARD_PER_STEP * horizon)
 
 
 SCORE_KEYS = ("last", "first", "seed_last", "within", "exited")
@@ -365,11 +305,21 @@ def summarize(data: Mapping[str, Mapping[str, list]], reps: int = 2000) -> dict[
                         score_matrix(ctrls["pearl"], "last"), score_matrix(ctrls[other], "last")
                     )
                     paired[other] = (m, lo, hi)
+        # The share of each ceiling reached, IQM over IQM on the same simulators.
+        ceilings = {}
+        for mpc in (c for c in study_controllers.MPC if c in rows):
+            ceiling = rows[mpc]["last"][0]
+            ceilings[mpc] = {
+                c: (float(row["last"][0] / ceiling) if ceiling > 0 else float("nan"))
+                for c, row in rows.items()
+                if c != mpc
+            }
         scores = {c: score_matrix(r, "last") for c, r in ctrls.items()}
         report[group] = {
             "tasks": tasks.pop(),
             "controllers": rows,
             "paired_pearl_minus": paired,
+            "fraction_of_ceiling": ceilings,
             "caption": stats.caption(scores),
         }
     return report
@@ -397,6 +347,9 @@ def print_report(report: Mapping[str, Any]) -> None:
             # An interval over tasks: valid with one run per controller too.
             print(f"\nPEARL minus {other}, per task: {100 * m:+.1f} [{100 * lo:+.1f}, "
                   f"{100 * hi:+.1f}] points of the maximum")  # fmt: skip
+        for mpc, shares in g.get("fraction_of_ceiling", {}).items():
+            listed = ", ".join(f"{c} {100 * v:.0f} %" for c, v in shares.items())
+            print(f"\nIQM as a share of {mpc}'s on these simulators: {listed}")
 
 
 def plot(data: Mapping[str, Mapping[str, list]], report: Mapping[str, Any], out: Path) -> None:
@@ -471,6 +424,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--horizon", type=int, default=250, help="steps per episode (controllers)")
     p.add_argument("--batch", type=int, default=4, help="controllers: envs per solver")
     p.add_argument("--out", help="controllers: output directory; scores: the scores file")
+    p.add_argument(
+        "--only",
+        nargs="+",
+        choices=study_controllers.ALL,
+        help="controllers: these (default: random pd; the MPC rows when named)",
+    )
     p.add_argument("--controllers", help="report: the controllers part's output directory")
     p.add_argument("--figures", help="report: directory of the figures")
     p.add_argument("--json", help="report: write every number here")

@@ -43,8 +43,10 @@ def run_episode(
         dict with ``actions`` (T, A) (A = ``action_shape(env)``: 2, 4 in 3D), ``rewards``
         (T,), ``reward_velocity`` (T,) (the velocity term, NaN for envs without it),
         ``heights`` (T + 1,) m (NaN when the env has no ball), ``times`` (T + 1,) s,
-        ``return``, ``target_height``, ``terminated``, ``ball_left_box``, and with ``render``
-        ``frames`` (list of (H, W, 3) uint8).
+        ``return``, ``target_height``, ``terminated``, ``ball_left_box``, ``metrics`` (the
+        env's ``episode_metrics`` info entries summed over the episode, as
+        ``run_vector_episodes`` gives them), and with ``render`` ``frames`` (list of (H, W, 3)
+        uint8).
     """
     if hasattr(controller, "reset"):
         controller.reset(seed)
@@ -53,6 +55,8 @@ def run_episode(
     dt = float(getattr(getattr(env, "sim", None), "step_duration", 1.0))
     actions, rewards, heights = [], [], [float(info.get("ball_height", math.nan))]
     reward_v: list[float] = []
+    metric_keys = tuple(getattr(getattr(env, "unwrapped", env), "episode_metrics", ()))
+    sums = dict.fromkeys(metric_keys, 0.0)
     terminated = left = False
     t = 0
     while max_steps is None or t < max_steps:
@@ -63,6 +67,8 @@ def run_episode(
         reward_v.append(float(info.get("reward_velocity", math.nan)))
         heights.append(float(info.get("ball_height", math.nan)))
         left = left or bool(info.get("ball_left_box", False))
+        for key in metric_keys:
+            sums[key] += float(info[key])
         if render:
             frames.append(env.render())
         t += 1
@@ -78,6 +84,7 @@ def run_episode(
         "target_height": float(info.get("target_height", math.nan)),
         "terminated": bool(terminated),
         "ball_left_box": bool(left),
+        "metrics": sums,
     }
     if render:
         out["frames"] = frames

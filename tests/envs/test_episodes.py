@@ -25,7 +25,10 @@ STEPS = 4  # episode length of the module's 3D envs
 
 class ThreeKnobs(gym.Env):
     """A toy env with actions (3,): the 'ball height' is the sum of the actions so far
-    (a Dict observation, as the batched runner expects)."""
+    (a Dict observation, as the batched runner expects); its one episode metric is the step's
+    action sum."""
+
+    episode_metrics = ("knob_sum",)
 
     observation_space = spaces.Dict({"state": spaces.Box(-np.inf, np.inf, (1,), np.float32)})
     action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
@@ -33,12 +36,12 @@ class ThreeKnobs(gym.Env):
     def reset(self, seed=None, options=None):
         super().reset(seed=seed)
         self.h = 0.0
-        return {"state": np.zeros(1, np.float32)}, {"ball_height": self.h}
+        return {"state": np.zeros(1, np.float32)}, {"ball_height": self.h, "knob_sum": 0.0}
 
     def step(self, action):
         self.h += float(np.sum(action))
         obs = {"state": np.array([self.h], np.float32)}
-        return obs, 1.0, False, False, {"ball_height": self.h}
+        return obs, 1.0, False, False, {"ball_height": self.h, "knob_sum": float(np.sum(action))}
 
 
 class Ramp:
@@ -68,6 +71,9 @@ def test_runners_keep_every_action_entry_of_the_env() -> None:
     for e in eps:
         np.testing.assert_array_equal(e["actions"], ep["actions"])
         np.testing.assert_array_equal(e["heights"], ep["heights"])
+        # the episode metrics: summed over the steps, the same in both runners
+        assert e["metrics"] == pytest.approx(ep["metrics"])
+    assert ep["metrics"]["knob_sum"] == pytest.approx(1.2)
 
 
 @pytest.fixture(scope="module")

@@ -50,3 +50,11 @@ def study():
 def curves():
     """experiments/ball_lift/curves.py."""
     return _load("curves")
+
+
+@pytest.fixture(scope="session")
+def study_controllers(study):
+    """experiments/ball_lift/study_controllers.py (imported by study.py)."""
+    from experiments.ball_lift import study_controllers
+
+    return study_controllers

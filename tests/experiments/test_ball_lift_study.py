@@ -103,3 +103,63 @@ def test_scores_files_carry_a_study_across_lost_run_directories(study, tmp_path)
     out = tmp_path / "report.json"
     study.main(["report", "--scores", str(scores), "--json", str(out)])
     assert json.loads(out.read_text())["groups"]["inside"]["controllers"]["pearl"]["runs"] == 2
+
+
+class _Task:
+    def __init__(self, k: float) -> None:
+        self.k = k
+
+    def as_dict(self) -> dict:
+        return {"k": self.k}
+
+
+def _player(calls: list, fail_at: int | None = None):
+    """A fake MPC: the return is 10 x task + seed; raises on call ``fail_at`` (a kill)."""
+
+    def play(task, seed):
+        if len(calls) == fail_at:
+            raise KeyboardInterrupt
+        calls.append((task.k, seed))
+        ret = 10.0 * task.k + seed
+        return {"return": ret, "rewards": [1.0] * 10, "ball_left_box": task.k > 1,
+                "metrics": {"within_5cm": 5.0, "reward_seed": 2 * ret}, "wall_s": 1.0}  # fmt: skip
+
+    return play
+
+
+def test_an_interrupted_mpc_row_resumes_at_the_next_episode(study, study_controllers, tmp_path):
+    tasks = [_Task(0), _Task(1), _Task(2)]
+    path = tmp_path / "inside" / "mpc_oracle.json"
+    calls: list = []
+    with pytest.raises(KeyboardInterrupt):
+        study_controllers.run_sequential(path, "mpc_oracle", "inside", tasks, 1,
+                                         _player(calls, fail_at=2), log=lambda _: None)  # fmt: skip
+    assert not path.exists() and path.with_suffix(".partial").exists()
+    # Not read while incomplete; resumed without replaying the two finished episodes.
+    assert study_controllers.load_controllers(tmp_path, ["inside"], 110.0) == {}
+    assert study_controllers.run_sequential(path, "mpc_oracle", "inside", tasks, 1,
+                                            _player(calls), log=lambda _: None)  # fmt: skip
+    assert calls == [(0, 0), (1, 1), (2, 2)]
+    # A second repeat extends the row: only its own episodes are played (seeds 100 + i).
+    study_controllers.run_sequential(path, "mpc_oracle", "inside", tasks, 2, _player(calls),
+                                     log=lambda _: None)  # fmt: skip
+    assert calls[3:] == [(0, 100), (1, 101), (2, 102)]
+    runs = study_controllers.load_controllers(tmp_path, ["inside"], 110.0)["inside"]["mpc_oracle"]
+    assert len(runs) == 2
+    np.testing.assert_allclose(runs[1]["last"], [[100 / 110, 111 / 110, 122 / 110]])
+    np.testing.assert_allclose(runs[0]["exited"], [[0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(runs[0]["within"], [[0.5, 0.5, 0.5]])
+    # Other simulators than the kept episodes': refused, nothing overwritten.
+    with pytest.raises(SystemExit, match="other simulators"):
+        study_controllers.run_sequential(path, "mpc_oracle", "inside", tasks[:2], 1,
+                                         _player(calls), log=lambda _: None)  # fmt: skip
+
+
+def test_the_report_gives_the_share_of_each_ceiling(study, tmp_path) -> None:
+    pearl = [_fake_run(tmp_path, f"p{s}", "pearl", np.array([[40.0, 50.0, 60.0]])) for s in (0, 1)]
+    data = study.load_runs(pearl, ["inside"])
+    mpc = {k: np.array([[1.0, 1.0, 1.0]]) for k in ("last", "first", "seed_last")}
+    data["inside"]["mpc_oracle"] = [{**mpc, "within": np.zeros((1, 3)), "exited": np.zeros((1, 3))}]
+    report = study.summarize(data, reps=100)["inside"]
+    share = report["fraction_of_ceiling"]["mpc_oracle"]["pearl"]
+    assert share == pytest.approx(50.0 / 110.0)  # IQM of 40, 50, 60 over the MPC's 1.0
