@@ -332,6 +332,42 @@ def _pct(t: Sequence[float], runs: int) -> str:
     return f"{100 * t[0]:.1f} % [{100 * t[1]:.1f}, {100 * t[2]:.1f}]"
 
 
+#: Row order and names of the summary table: learners, then ceilings, then references.
+TABLE_ROWS = {
+    "pearl": "PEARL",
+    "sac": "`sac`",
+    "sac_oracle": "`sac_oracle`",
+    "mpc_oracle": "MPC oracle",
+    "mpc_fair": "MPC fair",
+    "pd": "PD",
+    "random": "random",
+}
+
+
+def summary_table(report: Mapping[str, Any]) -> str:
+    """One markdown table of every group and controller (docs/results.md's summary): runs x
+    simulators, the IQM return with its interval, the IQM under the seed's reward, the share
+    of steps within 5 cm, the exit rate and the share of the MPC oracle's IQM."""
+    lines = [
+        "| group | controller | runs x simulators | IQM return (95 % CI) | IQM, seed's reward "
+        "| within 5 cm | ball exits | of the MPC oracle's IQM |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for group, g in report.items():
+        rows = g["controllers"]
+        shares = g.get("fraction_of_ceiling", {}).get("mpc_oracle", {})
+        order = [c for c in TABLE_ROWS if c in rows] + [c for c in rows if c not in TABLE_ROWS]
+        for c in order:
+            row, n = rows[c], rows[c]["runs"]
+            share = f"{100 * shares[c]:.0f} %" if c in shares else "-"
+            lines.append(
+                f"| {group} | {TABLE_ROWS.get(c, c)} | {n} x {g['tasks']} | {_pct(row['last'], n)} "
+                f"| {100 * row['seed_last'][0]:.1f} % | {100 * row['within']:.1f} % "
+                f"| {100 * row['exited']:.0f} % | {share} |"
+            )
+    return "\n".join(lines)
+
+
 def print_report(report: Mapping[str, Any]) -> None:
     for group, g in report.items():
         print(f"\n### {group}: {GROUPS[group][0]} split, {g['tasks']} simulators ({g['caption']})")
@@ -404,6 +440,7 @@ def run_report(args: argparse.Namespace) -> None:
         raise SystemExit("no study results found (run the meta-test part first)")
     report = summarize(data)
     print_report(report)
+    print("\n### Summary\n\n" + summary_table(report))
     if args.figures:
         plot(data, report, Path(args.figures))
     if args.json:

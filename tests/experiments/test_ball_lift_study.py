@@ -163,3 +163,6 @@ def test_the_report_gives_the_share_of_each_ceiling(study, tmp_path) -> None:
     report = study.summarize(data, reps=100)["inside"]
     share = report["fraction_of_ceiling"]["mpc_oracle"]["pearl"]
     assert share == pytest.approx(50.0 / 110.0)  # IQM of 40, 50, 60 over the MPC's 1.0
+    table = study.summary_table({"inside": report}).splitlines()
+    assert table[2].startswith("| inside | PEARL | 2 x 3 | 45.5 % [")  # learners first
+    assert table[2].endswith("| 45 % |") and table[3].endswith("| - |")  # the ceiling's own row
