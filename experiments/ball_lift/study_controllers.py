@@ -20,6 +20,7 @@ simulators and seeds for every controller) and writes ``DIR/<group>/<controller>
 from __future__ import annotations
 
 import json
+import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
@@ -74,6 +75,20 @@ def run_batched(venv: Any, name: str, tasks: Sequence[Any], repeats: int) -> lis
     return rows
 
 
+def write_rows(
+    path: Path,
+    name: str,
+    group: str,
+    descr: list[dict],
+    repeats: int,
+    rows: list[dict],
+    settings: Mapping[str, Any] | None = None,
+) -> None:
+    """A controller's file: its (repeat, task) episode rows on the simulators ``descr``."""
+    write_json(path, {"controller": name, "group": group, "repeats": repeats, "tasks": descr,
+                      "settings": settings, "episodes": rows})  # fmt: skip
+
+
 def run_sequential(
     path: Path,
     name: str,
@@ -83,7 +98,7 @@ def run_sequential(
     play: Callable[[Any, int], Mapping[str, Any]],
     settings: Mapping[str, Any] | None = None,
     log: Callable[[str], None] = print,
-) -> bool:
+) -> None:
     """Play ``repeats x tasks`` episodes one at a time, keeping each at once; write ``path``.
 
     Args:
@@ -95,18 +110,18 @@ def run_sequential(
         settings: stored with the file (the planner's settings).
         log: where a line per episode goes.
 
-    Returns:
-        True when ``path`` holds every episode (written now or before).
+    Raises:
+        SystemExit: ``path`` or its ``.partial`` was played on other simulators (nothing is
+            overwritten).
     """
     descr = [t.as_dict() for t in tasks]
-    if path.exists():
-        done = json.loads(path.read_text())
-        if done["repeats"] >= repeats and done["tasks"] == descr:
-            return True
     partial = path.with_suffix(".partial")
+    for kept_path in (path, partial):
+        if kept_path.exists() and json.loads(kept_path.read_text())["tasks"] != descr:
+            raise SystemExit(f"{kept_path} was played on other simulators: move it away to replay")
+    if path.exists() and json.loads(path.read_text())["repeats"] >= repeats:
+        return
     kept = json.loads(partial.read_text()) if partial.exists() else {}
-    if kept and kept["tasks"] != descr:
-        raise SystemExit(f"{partial} was played on other simulators: move it away to replay")
     episodes = kept.get("episodes", {})
     for r in range(repeats):
         for i, task in enumerate(tasks):
@@ -120,15 +135,11 @@ def run_sequential(
             log(f"[study] {group}/{name} repeat {r} task {i}: return {row['return']:.0f}, "
                 f"left {row['exited']}, {row['wall_s']:.0f} s")  # fmt: skip
     rows = [episodes[f"{r}/{i}"] for r in range(repeats) for i in range(len(tasks))]
-    write_json(path, {"controller": name, "group": group, "repeats": repeats, "tasks": descr,
-                      "settings": settings, "episodes": rows})  # fmt: skip
-    return True
+    write_rows(path, name, group, descr, repeats, rows, settings)
 
 
 def mpc_player(family: Any, mode: str) -> tuple[Callable[[Any, int], dict], dict[str, Any]]:
     """``play(task, seed)`` for the MPC of ``mode`` on ``family``'s envs, and its settings."""
-    import time
-
     from pearl_fluid.envs.episodes import run_episode
     from pearl_fluid.envs.mpc import MPCConfig, MPCController, make_mpc_env
 
@@ -166,9 +177,8 @@ def run_controllers(args: Any, groups: Mapping[str, tuple[str, int, dict]]) -> N
             venv = family.make_vector_env(tasks[: args.batch])
             for name in (n for n in todo if n in BATCHED):
                 rows = run_batched(venv, name, tasks, args.repeats)
-                write_json(out_dir / group / f"{name}.json",
-                           {"controller": name, "group": group, "repeats": args.repeats,
-                            "tasks": [t.as_dict() for t in tasks], "episodes": rows})  # fmt: skip
+                descr = [t.as_dict() for t in tasks]
+                write_rows(out_dir / group / f"{name}.json", name, group, descr, args.repeats, rows)
                 print(f"[study] {group}/{name}: {len(rows)} episodes", flush=True)
             venv.close()
         for name in (n for n in todo if n in MPC):

@@ -137,9 +137,9 @@ def test_an_interrupted_mpc_row_resumes_at_the_next_episode(study, study_control
     assert not path.exists() and path.with_suffix(".partial").exists()
     # Not read while incomplete; resumed without replaying the two finished episodes.
     assert study_controllers.load_controllers(tmp_path, ["inside"], 110.0) == {}
-    assert study_controllers.run_sequential(path, "mpc_oracle", "inside", tasks, 1,
-                                            _player(calls), log=lambda _: None)  # fmt: skip
-    assert calls == [(0, 0), (1, 1), (2, 2)]
+    study_controllers.run_sequential(path, "mpc_oracle", "inside", tasks, 1, _player(calls),
+                                     log=lambda _: None)  # fmt: skip
+    assert path.exists() and calls == [(0, 0), (1, 1), (2, 2)]
     # A second repeat extends the row: only its own episodes are played (seeds 100 + i).
     study_controllers.run_sequential(path, "mpc_oracle", "inside", tasks, 2, _player(calls),
                                      log=lambda _: None)  # fmt: skip
